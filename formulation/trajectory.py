@@ -1,0 +1,83 @@
+"""One NLP for the whole motion: every handle at every requested time.
+
+The decision variables are the handle parameters U (n_handles x n_times); the
+constraints are the chain equations of every time slice. The slice function is
+built once on SX and ``map``-ped over the time grid, so building the NLP costs
+the same for 3 times as for 300, and CasADi differentiates the map slice by
+slice. There is nothing to optimise: the objective is zero and the system is
+square (as many equations as unknowns), so Ipopt acts as a globalised Newton
+method on the chain equations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from formulation.chain import SliceLayout, chain_function, chain_jacobian_function
+from formulation.dragon import Dragon
+from formulation.paths import Path
+
+
+@dataclass(frozen=True)
+class TrajectoryNLP:
+    """The mapped chain NLP and what is needed to feed and read it.
+
+    Attributes
+    ----------
+    nlp
+        CasADi NLP dictionary ``{x, p, f, g}``. ``x`` is U stacked column by
+        column (time slice after time slice); ``p`` is ``[times; q]``.
+    chain
+        The slice function ``chain(u, t, q) -> g``.
+    layout
+        Layout of the slice parameters ``q``.
+    sensitivity
+        ``sensitivity(U, T, q) -> (dg_du, dg_dt)``: each slice's Jacobians of
+        its chain residual with respect to its handle parameters (the blocks
+        side by side, n_handles x n_handles * n_times) and to its time
+        (n_handles x n_times), for the implicit-function theorem (speeds).
+    n_handles, n_times
+        Shape of U.
+    """
+
+    nlp: dict
+    sensitivity: ca.Function
+    chain: ca.Function
+    layout: SliceLayout
+    n_handles: int
+    n_times: int
+
+    def parameters(
+        self, times: np.ndarray, path_params: np.ndarray, head_speed: float, head_start: float
+    ) -> np.ndarray:
+        """The numeric NLP parameter vector ``p``."""
+        q = self.layout.pack(path_params, head_speed, head_start)
+        return np.concatenate([np.asarray(times, float), q])
+
+    def unpack(self, x: np.ndarray) -> np.ndarray:
+        """U (n_handles x n_times) from the stacked decision vector."""
+        return np.asarray(x, float).reshape(self.n_times, self.n_handles).T
+
+
+def trajectory_nlp(path: Path, dragon: Dragon, n_times: int) -> TrajectoryNLP:
+    """Build the chain NLP for ``n_times`` time slices (times are parameters)."""
+    if n_times < 1:
+        raise ValueError(f"n_times must be >= 1, got {n_times}")
+    chain, layout = chain_function(path, dragon)
+    n = dragon.n_handles
+    U = ca.MX.sym("U", n, n_times)
+    T = ca.MX.sym("T", 1, n_times)
+    Q = ca.MX.sym("Q", layout.size)
+    G = chain.map(n_times, "serial")(U, T, Q)
+    sensitivity = chain_jacobian_function(chain).map(n_times, "serial")
+    return TrajectoryNLP(
+        nlp={"x": ca.vec(U), "p": ca.vertcat(T.T, Q), "f": ca.MX(0), "g": ca.vec(G)},
+        sensitivity=sensitivity,
+        chain=chain,
+        layout=layout,
+        n_handles=n,
+        n_times=n_times,
+    )

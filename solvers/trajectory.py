@@ -1,0 +1,221 @@
+"""Solve the motion: all handles at all times in one Ipopt solve, then their speeds.
+
+``TrajectorySolver`` builds the mapped chain NLP once for a path kind, a dragon
+and a number of time slices; ``solve`` can then be called for any times, head
+speed, head start and path shape constants (another pitch) without rebuilding.
+
+Speeds come from the implicit-function theorem. The chain equations g(u, t) = 0
+hold at every instant, so dg/du du/dt + dg/dt = 0 and
+
+    du/dt = -(dg/du)^-1 dg/dt,
+
+both Jacobians exact from CasADi. The velocity of handle k is p'(u_k) du_k/dt.
+The rigid-bench rule (equal velocity components along each bench at its two
+handles) is then checked on these velocities.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from formulation.dragon import Dragon
+from formulation.paths import Path
+from formulation.trajectory import trajectory_nlp
+from solvers.initial_guess import chain_guess, chain_guess_function, head_parameters
+from solvers.ipopt import IpoptProblem, IpoptSettings, SolveError
+from solvers.path_eval import PathEvaluator
+from solvers.roots import check_nearest_roots
+
+RIGID_BENCH_TOL = 1e-9
+"""Largest accepted |(v_k - v_{k+1}) . e_k| in m/s (e_k: unit vector along bench k)."""
+
+TRAJECTORY_SETTINGS = IpoptSettings(quasi_newton=True)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Handles' parameters, positions and velocities over time.
+
+    Every array has shape (n_handles, n_times), handle 0 (the head's front
+    handle) first; ``times`` has shape (n_times,).
+    """
+
+    times: np.ndarray
+    u: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    vx: np.ndarray
+    vy: np.ndarray
+    status: str
+    iterations: int
+    link_residual: float
+    head_residual: float
+    rigid_bench_residual: float
+    seconds: dict = field(default_factory=dict)
+
+    @property
+    def speed(self) -> np.ndarray:
+        """Speed of every handle (m/s)."""
+        return np.hypot(self.vx, self.vy)
+
+
+class TrajectorySolver:
+    """The chain NLP for ``n_times`` slices on ``path`` for ``dragon``, ready to solve.
+
+    Parameters
+    ----------
+    path
+        The path; its kind and number of shape constants fix the model, its
+        ``params`` are the default shape constants.
+    dragon
+        The dragon.
+    n_times
+        Number of time slices.
+    settings
+        Ipopt settings; the default uses the limited-memory Hessian, which is
+        exact enough for a square system (see :class:`IpoptSettings`).
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        dragon: Dragon,
+        n_times: int,
+        settings: IpoptSettings = TRAJECTORY_SETTINGS,
+    ) -> None:
+        started = time.perf_counter()
+        self.path = path
+        self.dragon = dragon
+        self.model = trajectory_nlp(path, dragon, n_times)
+        self.problem = IpoptProblem(self.model.nlp, settings, "trajectory")
+        self.guess = chain_guess_function(path, dragon)
+        self.build_seconds = time.perf_counter() - started
+
+    def solve(
+        self,
+        times: np.ndarray,
+        head_speed: float,
+        head_start: float,
+        path_params: np.ndarray | None = None,
+    ) -> Trajectory:
+        """Positions and velocities of all handles at ``times``.
+
+        Parameters
+        ----------
+        times
+            Times in seconds, shape (n_times,).
+        head_speed
+            Speed of the head's front handle along the path (m/s).
+        head_start
+            Path parameter of the head's front handle at t = 0.
+        path_params
+            Shape constants of the path (default: ``path.params``).
+
+        Raises
+        ------
+        ValueError
+            If the times do not match the model or the head would leave the path.
+        SolveError
+            If Ipopt fails or its answer violates the chain equations.
+        WrongRootError
+            If a handle is not the nearest root behind the one before.
+        """
+        times = np.asarray(times, float).ravel()
+        if times.size != self.model.n_times:
+            raise ValueError(
+                f"times must have {self.model.n_times} entries for this solver, got {times.size}"
+            )
+        q = self.path.params if path_params is None else np.asarray(path_params, float)
+        evaluator = PathEvaluator(self.path, q)
+        clock = {"build": self.build_seconds}
+
+        started = time.perf_counter()
+        target = evaluator.arc_length(np.array([head_start]))[0] - head_speed * times
+        floor = self.path.min_parameter
+        if np.isfinite(floor):
+            floor_s = evaluator.arc_length(np.array([floor]))[0]
+            if np.any(target <= floor_s):
+                reach = (evaluator.arc_length(np.array([head_start]))[0] - floor_s) / head_speed
+                raise ValueError(
+                    f"times must be < {reach:.6f} s: later the head would pass the start "
+                    f"of the path (the spiral's centre); got max time {times.max()} s"
+                )
+        guess = chain_guess(self.guess, head_parameters(evaluator, target, head_start), q)
+        clock["guess"] = time.perf_counter() - started
+
+        started = time.perf_counter()
+        p = self.model.parameters(times, q, head_speed, head_start)
+        solution = self.problem.solve(guess.T.ravel(), p)
+        u = self.model.unpack(solution.x)
+        clock["solve"] = time.perf_counter() - started
+
+        started = time.perf_counter()
+        du_dt = self._parameter_rates(u, times, self.model.layout.pack(q, head_speed, head_start))
+        sample = evaluator(u)
+        vx, vy = sample.dx_du * du_dt, sample.dy_du * du_dt
+        clock["speeds"] = time.perf_counter() - started
+
+        started = time.perf_counter()
+        check_nearest_roots(evaluator, self.dragon, u, times)
+        link = np.hypot(np.diff(sample.x, axis=0), np.diff(sample.y, axis=0))
+        link_residual = float(np.max(np.abs(link - self.dragon.link_lengths[:, None])))
+        head_residual = float(np.max(np.abs(sample.s[0] - target)))
+        rigid = _rigid_bench_residual(sample.x, sample.y, vx, vy)
+        clock["checks"] = time.perf_counter() - started
+        if max(link_residual, head_residual) > self.problem.settings.residual_tol:
+            raise SolveError(
+                f"trajectory: chain residual {max(link_residual, head_residual):.3e} m "
+                f"exceeds {self.problem.settings.residual_tol:.1e} m",
+                status=solution.status,
+                residual=max(link_residual, head_residual),
+            )
+        if rigid > RIGID_BENCH_TOL:
+            raise SolveError(
+                f"trajectory: speeds violate the rigid-bench rule by {rigid:.3e} m/s "
+                f"(accepted: {RIGID_BENCH_TOL:.0e})",
+                status=solution.status,
+                residual=rigid,
+            )
+        return Trajectory(
+            times=times,
+            u=u,
+            x=sample.x,
+            y=sample.y,
+            vx=vx,
+            vy=vy,
+            status=solution.status,
+            iterations=solution.iterations,
+            link_residual=link_residual,
+            head_residual=head_residual,
+            rigid_bench_residual=rigid,
+            seconds=clock,
+        )
+
+    def _parameter_rates(self, u: np.ndarray, times: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """du/dt by the implicit-function theorem, shape (n_handles, n_times)."""
+        dg_du, dg_dt = self.model.sensitivity(u, times.reshape(1, -1), q)
+        n, blocks = u.shape
+        rows, cols = dg_du.sparsity().get_triplet()
+        rows = np.asarray(rows) + n * (np.asarray(cols) // n)
+        jacobian = sp.csc_matrix(
+            (np.asarray(dg_du.nonzeros()), (rows, cols)), shape=(n * blocks, n * blocks)
+        )
+        rhs = np.asarray(dg_dt, float).T.ravel()
+        if np.all(rows >= cols):  # the chain's Jacobian: lower bidiagonal per slice
+            rates = spla.spsolve_triangular(jacobian.tocsr(), rhs, lower=True)
+        else:
+            rates = spla.spsolve(jacobian, rhs)
+        return self.model.unpack(-rates)
+
+
+def _rigid_bench_residual(x, y, vx, vy) -> float:
+    """Largest |(v_k - v_{k+1}) . e_k| over all benches and times (m/s)."""
+    ex, ey = np.diff(x, axis=0), np.diff(y, axis=0)
+    norm = np.hypot(ex, ey)
+    along = (np.diff(vx, axis=0) * ex + np.diff(vy, axis=0) * ey) / norm
+    return float(np.max(np.abs(along)))
