@@ -1,0 +1,441 @@
+"""Independent reference solver for the bench dragon on an Archimedean spiral.
+
+This module is a second, self-contained implementation used to check the main
+(CasADi/Ipopt) solver.  It deliberately shares no code with the rest of the
+project: it only uses numpy.
+
+Geometry
+--------
+The spiral is ``r = b * theta`` with ``b = pitch / (2 pi)``; the point at polar
+angle ``theta`` is ``p(theta) = b theta (cos theta, sin theta)``.  Handles are
+numbered ``0..n``; handle 0 is the head's front handle.  The head moves along the
+spiral towards smaller polar angle at constant speed ``v``.  The arc length from
+the centre is
+
+    s(theta) = (b / 2) * (theta * sqrt(1 + theta^2) + asinh(theta)),
+
+(check: ds/dtheta = |dp/dtheta| = b * sqrt(1 + theta^2), and
+d/dtheta [theta sqrt(1+theta^2) + asinh theta] = sqrt(1+theta^2)
++ theta^2 / sqrt(1+theta^2) + 1 / sqrt(1+theta^2) = 2 sqrt(1+theta^2)),
+so the head satisfies ``s(theta_0(t)) = s(theta_start) - v t``.
+
+Nearest root behind a handle
+----------------------------
+Handle ``k+1`` is the smallest ``theta_{k+1} > theta_k`` with
+``|p(theta_{k+1}) - p(theta_k)| = d_k``.  Write ``Delta = theta_{k+1} - theta_k``,
+``r1 = b theta_k`` and ``r2 = r1 + b Delta``.  By the law of cosines
+
+    D^2(Delta) = r1^2 + r2^2 - 2 r1 r2 cos(Delta)
+               = (r2 - r1)^2 + 2 r1 r2 (1 - cos Delta)
+               = (b Delta)^2 + 4 r1 r2 sin^2(Delta / 2).
+
+Differentiating (dr2/dDelta = b):
+
+    dD^2/dDelta = 2 b^2 Delta + 4 b r1 sin^2(Delta / 2) + 2 r1 r2 sin(Delta).
+
+On ``(0, pi]`` every term is >= 0 and the first is > 0, so ``D^2`` is strictly
+increasing there.  Hence if ``D^2(pi) >= d^2`` the unique root in ``(0, pi]`` is
+the nearest one; we find it with a bracketed (safeguarded) Newton iteration.
+If ``D^2(pi) < d^2`` (handle close to the centre) the nearest root lies beyond
+``pi`` where ``D^2`` need not be monotone; it is then found by a rigorous
+left-to-right scan: on an interval ``[a, c]`` with ``|f'| <= L`` we have
+``max f <= (f(a) + f(c) + L (c - a)) / 2``, so intervals where this bound is
+negative provably contain no root; other intervals are halved.  Since
+``D >= r2 - r1 = b Delta``, the root satisfies ``Delta <= d / b``, which bounds
+the scan.
+
+Speeds
+------
+The velocity of handle ``k`` is ``thetadot_k * T(theta_k)`` with tangent
+``T(theta) = dp/dtheta = b (cos theta - theta sin theta, sin theta + theta cos theta)``
+and ``thetadot_k < 0``.  A bench is rigid, so with ``u = p_k - p_{k+1}``:
+``thetadot_k T_k . u = thetadot_{k+1} T_{k+1} . u``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "arc_length",
+    "finite_difference_speeds",
+    "rigid_bench_speeds",
+    "spiral_chain",
+    "spiral_points",
+]
+
+_TWO_PI = 2.0 * math.pi
+_MAX_NEWTON = 60
+_REL_STEP_TOL = 1e-15
+
+
+# --------------------------------------------------------------------------- #
+# validation
+# --------------------------------------------------------------------------- #
+def _check_positive_scalar(value: float, name: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite real number > 0, got {value!r}") from None
+    if not math.isfinite(x) or x <= 0.0:
+        raise ValueError(f"{name} must be a finite real number > 0, got {value!r}")
+    return x
+
+
+def _check_link_lengths(link_lengths: np.ndarray) -> np.ndarray:
+    d = np.asarray(link_lengths, dtype=float)
+    if d.ndim != 1 or d.size == 0:
+        raise ValueError(
+            f"link_lengths must be a non-empty 1-D array of finite values > 0, got shape {d.shape}"
+        )
+    if not np.all(np.isfinite(d)) or np.any(d <= 0.0):
+        raise ValueError("link_lengths must contain only finite values > 0 (range (0, inf))")
+    return d
+
+
+def _check_times(times: np.ndarray, s_start: float, head_speed: float) -> np.ndarray:
+    t = np.asarray(times, dtype=float)
+    if t.ndim != 1:
+        raise ValueError(f"times must be a 1-D array, got shape {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("times must contain only finite values")
+    t_max = s_start / head_speed
+    if t.size and np.max(t) >= t_max:
+        raise ValueError(
+            "times must satisfy s(theta_start) - head_speed * t > 0 (the head must not "
+            f"reach the centre), i.e. t < {t_max!r}; got max(times) = {np.max(t)!r}"
+        )
+    return t
+
+
+def _check_theta(theta: np.ndarray) -> np.ndarray:
+    th = np.asarray(theta, dtype=float)
+    if th.ndim < 1 or th.shape[0] < 2:
+        raise ValueError(f"theta must have shape (n_handles >= 2, ...), got shape {th.shape}")
+    if not np.all(np.isfinite(th)) or np.any(th <= 0.0):
+        raise ValueError("theta must contain only finite values > 0 (range (0, inf))")
+    return th
+
+
+# --------------------------------------------------------------------------- #
+# spiral primitives
+# --------------------------------------------------------------------------- #
+def arc_length(pitch: float, theta: np.ndarray) -> np.ndarray:
+    """Arc length of the spiral from the centre to polar angle ``theta``.
+
+    Parameters
+    ----------
+    pitch : float
+        Spiral pitch (distance between turns), in metres, > 0.
+    theta : array_like
+        Polar angles (>= 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(b/2) * (theta*sqrt(1+theta^2) + asinh(theta))`` with ``b = pitch/(2 pi)``.
+    """
+    b = _check_positive_scalar(pitch, "pitch") / _TWO_PI
+    th = np.asarray(theta, dtype=float)
+    return 0.5 * b * (th * np.sqrt(1.0 + th * th) + np.arcsinh(th))
+
+
+def _head_theta(b: float, s_target: np.ndarray) -> np.ndarray:
+    """Solve ``s(theta) = s_target`` (s_target > 0) by Newton's method."""
+    # s is increasing and convex (s'' = b theta / sqrt(1 + theta^2) >= 0), so Newton
+    # started from an over-estimate decreases monotonically to the root.  Since
+    # theta sqrt(1 + theta^2) >= theta^2 and asinh(theta) >= 0, s(theta) >= b theta^2 / 2,
+    # hence sqrt(2 s / b) >= theta is such an over-estimate.
+    th = np.sqrt(2.0 * s_target / b)
+    for _ in range(_MAX_NEWTON):
+        q = np.sqrt(1.0 + th * th)
+        f = 0.5 * b * (th * q + np.arcsinh(th)) - s_target
+        step = f / (b * q)
+        th = th - step
+        if np.all(np.abs(step) <= _REL_STEP_TOL * th):
+            break
+    return th
+
+
+def _f_and_df(b: float, r1, d2, delta):
+    """Residual D^2 - d^2 and its derivative in Delta."""
+    half = 0.5 * delta
+    sh = np.sin(half)
+    ch = np.cos(half)
+    sh2 = sh * sh
+    r2 = r1 + b * delta
+    bd = b * delta
+    f = bd * bd + 4.0 * r1 * r2 * sh2 - d2
+    df = 2.0 * b * bd + 4.0 * b * r1 * sh2 + 4.0 * r1 * r2 * sh * ch
+    return f, df
+
+
+def _first_root_beyond_pi(b: float, r1: float, d: float) -> float:
+    """Nearest root Delta > pi of D^2(Delta) = d^2 when D^2(pi) < d^2 (scalar).
+
+    Rigorous scan: f < 0 is proven on [pi, a]; interval [a, c] is cleared when the
+    Lipschitz bound (f(a) + f(c) + L (c - a)) / 2 < 0, else it is halved.
+    """
+    d2 = d * d
+    hi = d / b  # D >= b Delta, so f(hi) >= 0
+
+    def f(x: float) -> float:
+        s = math.sin(0.5 * x)
+        bx = b * x
+        return bx * bx + 4.0 * r1 * (r1 + bx) * s * s - d2
+
+    # |f'| <= 2 b^2 Delta + 4 b r1 + 2 r1 r2 <= L on [0, hi]
+    lip = 2.0 * b * b * hi + 4.0 * b * r1 + 2.0 * r1 * (r1 + b * hi)
+    a = math.pi
+    fa = f(a)
+    step = 0.05
+    tol = 1e-10
+    lo_br = hi_br = None
+    while a < hi:
+        c = min(a + step, hi)
+        fc = f(c)
+        if 0.5 * (fa + fc + lip * (c - a)) < 0.0:
+            a, fa = c, fc  # no root in [a, c]
+            step *= 2.0
+            continue
+        if c - a <= tol:
+            if fc >= 0.0:
+                lo_br, hi_br = a, c
+                break
+            a, fa = c, fc  # near-tangency below d (|f| tiny): cannot refine further
+            continue
+        step = 0.5 * (c - a)
+    if lo_br is None:
+        lo_br, hi_br = a, hi
+    # refine inside the tiny bracket: safeguarded Newton
+    x = 0.5 * (lo_br + hi_br)
+    for _ in range(_MAX_NEWTON):
+        fx, dfx = _f_and_df(b, r1, d2, x)
+        fx = float(fx)
+        dfx = float(dfx)
+        if fx < 0.0:
+            lo_br = x
+        else:
+            hi_br = x
+        xn = x - fx / dfx if dfx != 0.0 else 0.5 * (lo_br + hi_br)
+        if not (lo_br < xn < hi_br):
+            xn = 0.5 * (lo_br + hi_br)
+        if abs(xn - x) <= _REL_STEP_TOL * (x + r1 / b):
+            x = xn
+            break
+        x = xn
+    return x
+
+
+def _next_delta(b: float, theta1: np.ndarray, theta1_lo: np.ndarray, d: float) -> np.ndarray:
+    """Nearest Delta > 0 with |p(theta1 + Delta) - p(theta1)| = d, vectorised.
+
+    ``theta1_lo`` is the low-order part of the polar angle (see :func:`spiral_chain`).
+    """
+    r1 = b * theta1 + b * theta1_lo
+    d2 = d * d
+    # initial guess: chord on the circle of radius r1, then one fixed-point pass of
+    # sin^2(Delta/2) = (d^2 - (b Delta)^2) / (4 r1 r2)
+    x = np.minimum(0.5 * d / r1, 1.0)
+    chord = 2.0 * np.arcsin(x)
+    num = d2 - (b * chord) ** 2
+    x = np.minimum(np.sqrt(np.maximum(num, 0.0) / (4.0 * r1 * (r1 + b * chord))), 1.0)
+    delta = 2.0 * np.arcsin(x)
+    if np.any(num <= 0.0):  # b * chord >= d only very near the centre; keep a guess > 0
+        delta = np.where(num > 0.0, delta, chord)
+
+    bpi = b * math.pi
+    f_pi = bpi * bpi + 4.0 * r1 * (r1 + bpi) - d2
+    regular = f_pi >= 0.0
+    if not np.all(regular):
+        delta = np.where(regular, delta, 0.5 * math.pi)
+    # safeguarded Newton on the bracket (0, pi] where f is strictly increasing
+    lo = np.zeros_like(theta1)
+    hi = np.full_like(theta1, math.pi)
+    for _ in range(_MAX_NEWTON):
+        f, df = _f_and_df(b, r1, d2, delta)
+        neg = f < 0.0
+        lo = np.where(neg, delta, lo)
+        hi = np.where(neg, hi, delta)
+        new = delta - f / df
+        bad = (new < lo) | (new > hi)
+        if np.any(bad):
+            new = np.where(bad, 0.5 * (lo + hi), new)
+        step = new - delta
+        delta = new
+        if np.all((np.abs(step) <= _REL_STEP_TOL * (theta1 + delta)) | ~regular):
+            break
+    if not np.all(regular):
+        idx = np.flatnonzero(~regular)
+        for i in idx:  # rare: handle within about d/2 of the centre
+            delta[i] = _first_root_beyond_pi(b, float(r1[i]), d)
+    return delta
+
+
+# --------------------------------------------------------------------------- #
+# public API
+# --------------------------------------------------------------------------- #
+def spiral_chain(
+    pitch: float,
+    link_lengths: np.ndarray,
+    times: np.ndarray,
+    head_speed: float,
+    theta_start: float,
+) -> np.ndarray:
+    """Polar angles of all handles, solved handle by handle, vectorised over time.
+
+    Parameters
+    ----------
+    pitch : float
+        Spiral pitch in metres, finite and > 0.
+    link_lengths : array_like, shape (n_links,)
+        Distance between handle ``k`` and ``k+1``, in metres, each finite and > 0.
+    times : array_like, shape (m,)
+        Times in seconds.  Each must satisfy ``s(theta_start) - head_speed * t > 0``
+        (the head has not reached the centre).
+    head_speed : float
+        Head speed along the spiral in m/s, finite and > 0.
+    theta_start : float
+        Polar angle of the head at ``t = 0`` (radians), finite and > 0.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_links + 1, m)
+        ``theta[k, j]`` is the polar angle of handle ``k`` at ``times[j]``;
+        ``theta[k+1] - theta[k]`` is the nearest root behind handle ``k``.
+
+    Raises
+    ------
+    ValueError
+        If any argument is outside its allowed range (the message names it).
+    """
+    p = _check_positive_scalar(pitch, "pitch")
+    v = _check_positive_scalar(head_speed, "head_speed")
+    th_s = _check_positive_scalar(theta_start, "theta_start")
+    d = _check_link_lengths(link_lengths)
+    b = p / _TWO_PI
+    s_start = 0.5 * b * (th_s * math.sqrt(1.0 + th_s * th_s) + math.asinh(th_s))
+    t = _check_times(times, s_start, v)
+
+    out = np.empty((d.size + 1, t.size))
+    hi = _head_theta(b, s_start - v * t)
+    out[0] = hi
+    # theta_k is carried as an unevaluated sum hi + lo (compensated summation), so the
+    # rounding of theta_k + Delta_k does not accumulate along the 200+ links: each
+    # returned theta is within about half an ulp of the exact chain.
+    lo = np.zeros_like(hi)
+    for k in range(d.size):
+        delta = _next_delta(b, hi, lo, float(d[k]))
+        s_new = hi + delta  # TwoSum(hi, delta)
+        bv = s_new - hi
+        lo = lo + ((hi - (s_new - bv)) + (delta - bv))
+        hi = s_new + lo  # renormalise
+        lo = lo - (hi - s_new)
+        out[k + 1] = hi
+    return out
+
+
+def spiral_points(pitch: float, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cartesian coordinates of spiral points.
+
+    Parameters
+    ----------
+    pitch : float
+        Spiral pitch in metres, finite and > 0.
+    theta : array_like
+        Polar angles (any shape).
+
+    Returns
+    -------
+    x, y : numpy.ndarray
+        ``b theta cos theta`` and ``b theta sin theta``, same shape as ``theta``.
+    """
+    b = _check_positive_scalar(pitch, "pitch") / _TWO_PI
+    th = np.asarray(theta, dtype=float)
+    r = b * th
+    return r * np.cos(th), r * np.sin(th)
+
+
+def rigid_bench_speeds(pitch: float, theta: np.ndarray, head_speed: float) -> np.ndarray:
+    """Handle speeds from the rigid-bench rule.
+
+    Each handle moves along the spiral tangent, in the direction of decreasing
+    polar angle; the head moves at ``head_speed``.  For a bench between handles
+    ``k`` and ``k+1`` the velocity components along the bench are equal:
+    ``(v_k - v_{k+1}) . (p_k - p_{k+1}) = 0``.
+
+    Parameters
+    ----------
+    pitch : float
+        Spiral pitch in metres, finite and > 0.
+    theta : array_like, shape (n_handles, ...)
+        Polar angles of the handles, handle index first (e.g. the output of
+        :func:`spiral_chain`); finite and > 0.
+    head_speed : float
+        Head speed in m/s, finite and > 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        Speeds (m/s), same shape as ``theta``.
+
+    Raises
+    ------
+    ValueError
+        If any argument is outside its allowed range (the message names it).
+    """
+    p = _check_positive_scalar(pitch, "pitch")
+    v = _check_positive_scalar(head_speed, "head_speed")
+    th = _check_theta(theta)
+    b = p / _TWO_PI
+    c, s = np.cos(th), np.sin(th)
+    x, y = b * th * c, b * th * s
+    tx, ty = b * (c - th * s), b * (s + th * c)  # dp/dtheta
+    ux, uy = x[:-1] - x[1:], y[:-1] - y[1:]  # p_k - p_{k+1}
+    ratio = (tx[:-1] * ux + ty[:-1] * uy) / (tx[1:] * ux + ty[1:] * uy)
+    tnorm = b * np.sqrt(1.0 + th * th)
+    thetadot = np.empty_like(th)
+    thetadot[0] = -v / tnorm[0]
+    thetadot[1:] = thetadot[0] * np.cumprod(ratio, axis=0)
+    return np.abs(thetadot) * tnorm
+
+
+def finite_difference_speeds(
+    pitch: float,
+    link_lengths: np.ndarray,
+    times: np.ndarray,
+    head_speed: float,
+    theta_start: float,
+    h: float = 1e-4,
+) -> np.ndarray:
+    """Handle speeds from central finite differences of positions.
+
+    Parameters
+    ----------
+    pitch, link_lengths, times, head_speed, theta_start
+        As in :func:`spiral_chain`; ``times + h`` must also be valid times.
+    h : float, optional
+        Time step in seconds, finite and > 0 (default ``1e-4``).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_links + 1, m)
+        ``|p(t + h) - p(t - h)| / (2 h)`` for every handle and time.
+
+    Raises
+    ------
+    ValueError
+        If any argument is outside its allowed range (the message names it).
+    """
+    hh = _check_positive_scalar(h, "h")
+    t = np.asarray(times, dtype=float)
+    if t.ndim != 1:
+        raise ValueError(f"times must be a 1-D array, got shape {t.shape}")
+    th = spiral_chain(
+        pitch, link_lengths, np.concatenate([t - hh, t + hh]), head_speed, theta_start
+    )
+    x, y = spiral_points(pitch, th)
+    m = t.size
+    return np.hypot(x[:, m:] - x[:, :m], y[:, m:] - y[:, :m]) / (2.0 * hh)

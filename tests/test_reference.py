@@ -1,0 +1,308 @@
+"""Tests of the independent reference solver ``solvers.reference``.
+
+Every expected value here is derived by hand from the problem statement (pitch,
+start angle, link lengths, head speed) or checked by an independent computation
+(Cartesian distances, dense scans, numerical quadrature); no numbers are copied
+from other solvers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import quad
+
+from solvers.reference import (
+    arc_length,
+    finite_difference_speeds,
+    rigid_bench_speeds,
+    spiral_chain,
+    spiral_points,
+)
+
+PITCH = 0.55
+THETA_START = 32.0 * math.pi
+V = 1.0
+LINKS = np.r_[3.41 - 2 * 0.275, np.full(222, 2.20 - 2 * 0.275)]  # 2.86, 1.65 x 222
+TIMES = np.arange(0.0, 301.0)
+
+
+@pytest.fixture(scope="module")
+def contest():
+    theta = spiral_chain(PITCH, LINKS, TIMES, V, THETA_START)
+    x, y = spiral_points(PITCH, theta)
+    return theta, x, y
+
+
+def _tangent_unit(pitch, theta):
+    """Unit tangent in the direction of decreasing theta (the direction of motion)."""
+    b = pitch / (2 * math.pi)
+    tx = b * (np.cos(theta) - theta * np.sin(theta))
+    ty = b * (np.sin(theta) + theta * np.cos(theta))
+    n = np.hypot(tx, ty)
+    return -tx / n, -ty / n
+
+
+def _check_nearest_roots(pitch, d, theta, n_grid):
+    """Cartesian check: |p_{k+1} - p_k| = d_k and distance < d_k strictly inside."""
+    x, y = spiral_points(pitch, theta)
+    dist = np.hypot(np.diff(x, axis=0), np.diff(y, axis=0))
+    np.testing.assert_allclose(dist, np.broadcast_to(d[:, None], dist.shape), rtol=0, atol=1e-12)
+    assert np.all(np.diff(theta, axis=0) > 0)
+    frac = np.linspace(0.0, 1.0, n_grid)[1:-1]
+    for k in range(d.size):
+        for j in range(theta.shape[1]):
+            g = theta[k, j] + frac * (theta[k + 1, j] - theta[k, j])
+            gx, gy = spiral_points(pitch, g)
+            inner = np.hypot(gx - x[k, j], gy - y[k, j])
+            assert inner.max() < d[k], (k, j, inner.max())
+
+
+# --------------------------------------------------------------------------- #
+# the geometric identity used by the solver
+# --------------------------------------------------------------------------- #
+@given(
+    theta1=st.floats(0.1, 300.0),
+    delta=st.floats(1e-6, math.pi),
+    pitch=st.floats(0.1, 3.0),
+)
+def test_law_of_cosines_form_and_monotonicity(theta1, delta, pitch):
+    b = pitch / (2 * math.pi)
+    r1, r2 = b * theta1, b * (theta1 + delta)
+    x1, y1 = spiral_points(pitch, np.array(theta1))
+    x2, y2 = spiral_points(pitch, np.array(theta1 + delta))
+    direct = (x2 - x1) ** 2 + (y2 - y1) ** 2
+    formula = (b * delta) ** 2 + 4 * r1 * r2 * math.sin(delta / 2) ** 2
+    assert formula == pytest.approx(float(direct), rel=1e-9, abs=1e-12)
+    deriv = (
+        2 * b * b * delta + 4 * b * r1 * math.sin(delta / 2) ** 2 + 2 * r1 * r2 * math.sin(delta)
+    )
+    assert deriv > 0
+
+
+# --------------------------------------------------------------------------- #
+# contest dragon (Task 1 setting)
+# --------------------------------------------------------------------------- #
+def test_shape(contest):
+    theta, x, y = contest
+    assert theta.shape == (224, 301)
+    assert x.shape == y.shape == theta.shape
+
+
+def test_head_start_position(contest):
+    # r = b * 32 pi = (0.55 / 2 pi) * 32 pi = 16 * 0.55 = 8.8, polar angle 32 pi == 0 (mod 2 pi)
+    _, x, y = contest
+    assert abs(x[0, 0] - 8.8) < 1e-12
+    assert abs(y[0, 0]) < 1e-12
+
+
+def test_head_moves_clockwise(contest):
+    theta, _, _ = contest
+    assert np.all(np.diff(theta[0]) < 0)
+    assert theta[0, 0] == pytest.approx(THETA_START, abs=1e-12)
+
+
+def test_link_distances(contest):
+    _, x, y = contest
+    dist = np.hypot(np.diff(x, axis=0), np.diff(y, axis=0))
+    assert np.max(np.abs(dist - LINKS[:, None])) < 1e-12
+
+
+def test_theta_increasing_and_nearest_root(contest):
+    theta, _, _ = contest
+    delta = np.diff(theta, axis=0)
+    assert np.all(delta > 0)
+    assert np.all(delta <= math.pi)  # far from the centre the root is in (0, pi]
+    cols = np.arange(0, 301, 25)
+    _check_nearest_roots(PITCH, LINKS, theta[:, cols], n_grid=401)
+
+
+def test_head_arc_length_closed_form(contest):
+    theta, _, _ = contest
+    s = arc_length(PITCH, theta[0])
+    s0 = float(arc_length(PITCH, np.array(THETA_START)))
+    assert np.max(np.abs((s0 - s) - V * TIMES)) < 1e-11
+
+
+def test_head_arc_length_quadrature(contest):
+    # independent of the closed form: integrate |dp/dtheta| = b sqrt(1 + theta^2)
+    theta, _, _ = contest
+    b = PITCH / (2 * math.pi)
+    for j in (1, 60, 137, 300):
+        length, _ = quad(lambda q: b * math.sqrt(1 + q * q), theta[0, j], THETA_START, epsabs=1e-13)
+        assert length == pytest.approx(V * TIMES[j], abs=1e-9)
+
+
+def test_head_speed(contest):
+    theta, _, _ = contest
+    speeds = rigid_bench_speeds(PITCH, theta, V)
+    np.testing.assert_allclose(speeds[0], V, rtol=0, atol=1e-12)
+    fd = finite_difference_speeds(PITCH, LINKS, TIMES[::30], V, THETA_START)
+    np.testing.assert_allclose(fd[0], V, rtol=0, atol=1e-7)
+
+
+def test_rigid_matches_finite_differences(contest):
+    theta, _, _ = contest
+    speeds = rigid_bench_speeds(PITCH, theta, V)
+    fd = finite_difference_speeds(PITCH, LINKS, TIMES, V, THETA_START)
+    assert np.max(np.abs(speeds - fd)) < 1e-7
+
+
+def test_rigid_bench_rule(contest):
+    theta, x, y = contest
+    speeds = rigid_bench_speeds(PITCH, theta, V)
+    ex, ey = _tangent_unit(PITCH, theta)
+    vx, vy = speeds * ex, speeds * ey
+    lhs = (vx[:-1] - vx[1:]) * (x[:-1] - x[1:]) + (vy[:-1] - vy[1:]) * (y[:-1] - y[1:])
+    assert np.max(np.abs(lhs)) < 1e-10
+    assert np.all(speeds > 0)
+
+
+def test_velocity_direction_matches_motion(contest):
+    # the handles move towards decreasing theta: finite-difference displacement
+    # is anti-parallel to dp/dtheta
+    h = 1e-4
+    t = np.array([10.0, 200.0])
+    th_p = spiral_chain(PITCH, LINKS, t + h, V, THETA_START)
+    th_m = spiral_chain(PITCH, LINKS, t - h, V, THETA_START)
+    assert np.all(th_p < th_m)
+
+
+# --------------------------------------------------------------------------- #
+# random spirals (hypothesis)
+# --------------------------------------------------------------------------- #
+@settings(max_examples=40, deadline=None)
+@given(
+    pitch=st.floats(0.3, 2.0),
+    turns=st.floats(4.0, 20.0),
+    speed=st.floats(0.2, 3.0),
+    links=st.lists(st.floats(0.3, 3.0), min_size=1, max_size=25),
+    data=st.data(),
+)
+def test_random_spirals(pitch, turns, speed, links, data):
+    b = pitch / (2 * math.pi)
+    theta_start = 2 * math.pi * turns
+    d = np.array(links)
+    # keep the head at radius >= 2 * max link (well outside the centre)
+    theta_min = 2 * d.max() / b
+    if theta_min >= theta_start:
+        theta_start = theta_min + 2 * math.pi
+    s_gap = float(arc_length(pitch, np.array(theta_start)) - arc_length(pitch, np.array(theta_min)))
+    t_max = s_gap / speed
+    frac = np.array(data.draw(st.lists(st.floats(0.0, 1.0), min_size=1, max_size=4)))
+    times = frac * t_max
+
+    theta = spiral_chain(pitch, d, times, speed, theta_start)
+    assert theta.shape == (d.size + 1, times.size)
+    s = arc_length(pitch, theta[0])
+    s0 = float(arc_length(pitch, np.array(theta_start)))
+    np.testing.assert_allclose(s0 - s, speed * times, rtol=1e-13, atol=1e-10)
+    assert np.all(np.diff(theta, axis=0) <= math.pi)
+    _check_nearest_roots(pitch, d, theta, n_grid=101)
+
+    speeds = rigid_bench_speeds(pitch, theta, speed)
+    np.testing.assert_allclose(speeds[0], speed, rtol=1e-13)
+    x, y = spiral_points(pitch, theta)
+    ex, ey = _tangent_unit(pitch, theta)
+    vx, vy = speeds * ex, speeds * ey
+    lhs = (vx[:-1] - vx[1:]) * (x[:-1] - x[1:]) + (vy[:-1] - vy[1:]) * (y[:-1] - y[1:])
+    assert np.max(np.abs(lhs)) < 1e-10 * max(1.0, speed)
+
+
+# --------------------------------------------------------------------------- #
+# nearest root beyond pi (head close to the centre)
+# --------------------------------------------------------------------------- #
+def test_beyond_pi_root_is_nearest():
+    b = PITCH / (2 * math.pi)
+    theta0 = 0.5 / b  # head at radius 0.5 m
+    d = np.r_[2.86, np.full(4, 1.65)]
+    r1 = 0.5
+    # D^2(pi) = (b pi)^2 + 4 r1 (r1 + b pi) < 2.86^2, so the first link needs Delta > pi
+    assert (b * math.pi) ** 2 + 4 * r1 * (r1 + b * math.pi) < 2.86**2
+    times = np.array([0.0, 0.05, 0.1])
+    theta = spiral_chain(PITCH, d, times, V, theta0)
+    assert np.all(theta[1] - theta[0] > math.pi)
+    # dense scan (Cartesian) over the whole gap: distance strictly below d before the root
+    _check_nearest_roots(PITCH, d, theta, n_grid=200_001)
+    # a root beyond pi would be missed by a scheme confined to (0, pi]; check that no
+    # point of the spiral with Delta in (0, pi] is at distance >= 2.86
+    g = theta[0, 0] + np.linspace(0, math.pi, 10_001)[1:]
+    gx, gy = spiral_points(PITCH, g)
+    x, y = spiral_points(PITCH, theta)
+    assert np.hypot(gx - x[0, 0], gy - y[0, 0]).max() < 2.86
+    # rigid speeds still agree with finite differences (smaller h: large curvature)
+    speeds = rigid_bench_speeds(PITCH, theta, V)
+    fd = finite_difference_speeds(PITCH, d, times, V, theta0, h=1e-5)
+    assert np.max(np.abs(speeds - fd)) < 1e-7
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    radius=st.floats(0.05, 1.2),
+    link=st.floats(2.0, 3.0),
+    pitch=st.floats(0.3, 2.0),
+)
+def test_beyond_pi_random(radius, link, pitch):
+    b = pitch / (2 * math.pi)
+    theta0 = radius / b
+    d = np.array([link])
+    theta = spiral_chain(pitch, d, np.array([0.0]), 1.0, theta0)
+    _check_nearest_roots(pitch, d, theta, n_grid=100_001)
+
+
+# --------------------------------------------------------------------------- #
+# input validation
+# --------------------------------------------------------------------------- #
+@pytest.mark.parametrize("pitch", [0.0, -0.55, math.nan, math.inf])
+def test_bad_pitch(pitch):
+    with pytest.raises(ValueError, match="pitch"):
+        spiral_chain(pitch, LINKS, TIMES, V, THETA_START)
+    with pytest.raises(ValueError, match="pitch"):
+        spiral_points(pitch, np.array([1.0]))
+    with pytest.raises(ValueError, match="pitch"):
+        rigid_bench_speeds(pitch, np.array([[10.0], [11.0]]), V)
+    with pytest.raises(ValueError, match="pitch"):
+        finite_difference_speeds(pitch, LINKS, TIMES, V, THETA_START)
+
+
+@pytest.mark.parametrize("speed", [0.0, -1.0, math.nan])
+def test_bad_head_speed(speed):
+    with pytest.raises(ValueError, match="head_speed"):
+        spiral_chain(PITCH, LINKS, TIMES, speed, THETA_START)
+    with pytest.raises(ValueError, match="head_speed"):
+        rigid_bench_speeds(PITCH, np.array([[10.0], [11.0]]), speed)
+
+
+def test_times_past_centre():
+    s0 = float(arc_length(PITCH, np.array(THETA_START)))
+    with pytest.raises(ValueError, match="times"):
+        spiral_chain(PITCH, LINKS, np.array([0.0, s0 / V]), V, THETA_START)
+    with pytest.raises(ValueError, match="times"):
+        spiral_chain(PITCH, LINKS, np.array([0.0, 1e4]), V, THETA_START)
+    with pytest.raises(ValueError, match="times"):
+        spiral_chain(PITCH, LINKS, np.array([0.0, math.nan]), V, THETA_START)
+    # just before the centre is still fine
+    spiral_chain(PITCH, LINKS[:3], np.array([0.999 * s0 / V]), V, THETA_START)
+
+
+@pytest.mark.parametrize("links", [np.array([2.86, -1.65]), np.array([0.0]), np.array([])])
+def test_bad_link_lengths(links):
+    with pytest.raises(ValueError, match="link_lengths"):
+        spiral_chain(PITCH, links, TIMES, V, THETA_START)
+
+
+@pytest.mark.parametrize("theta_start", [0.0, -1.0, math.inf])
+def test_bad_theta_start(theta_start):
+    with pytest.raises(ValueError, match="theta_start"):
+        spiral_chain(PITCH, LINKS, TIMES, V, theta_start)
+
+
+def test_bad_theta_and_h():
+    with pytest.raises(ValueError, match="theta"):
+        rigid_bench_speeds(PITCH, np.array([[10.0], [-1.0]]), V)
+    with pytest.raises(ValueError, match="^h must"):
+        finite_difference_speeds(PITCH, LINKS, TIMES, V, THETA_START, h=0.0)
