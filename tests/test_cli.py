@@ -1,0 +1,110 @@
+"""The ``bench-dragon`` command as a user meets it: files, messages, exit codes."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import openpyxl
+import pytest
+
+from experiments.cli import main
+from solvers import reference
+
+
+@pytest.fixture(scope="module")
+def q1_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("results")
+    assert main(["q1", "--quiet", "--out", str(out)]) == 0
+    return out
+
+
+def test_q1_writes_every_file(q1_run):
+    names = {p.name for p in q1_run.iterdir()}
+    assert names == {"result1.xlsx", "q1_table.md", "q1_table.csv", "q1.json", "q1_dragon.png"}
+    assert (q1_run / "q1_dragon.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_q1_summary(q1_run):
+    summary = json.loads((q1_run / "q1.json").read_text(encoding="utf-8"))
+    assert summary["parameters"] == {
+        "pitch": 0.55,
+        "head_speed": 1.0,
+        "start_turn": 16.0,
+        "t_end": 300.0,
+        "step": 1.0,
+    }
+    assert summary["solver"]["status"] == "Solve_Succeeded"
+    assert summary["solver"]["max_link_residual_m"] <= 1e-10
+    assert summary["independent_solver_disagreement"]["position_m"] <= 1e-9
+    assert {"build", "solve", "speeds"} <= set(summary["seconds"]["solver"])
+
+
+def test_q1_xlsx_holds_the_independent_solution(q1_run):
+    """Every cell of result1.xlsx equals the numpy solver's value rounded to 6 decimals."""
+    theta = reference.spiral_chain(
+        0.55, np.r_[2.86, np.full(222, 1.65)], np.arange(301.0), 1.0, 32 * math.pi
+    )
+    x, y = reference.spiral_points(0.55, theta)
+    speed = reference.rigid_bench_speeds(0.55, theta, 1.0)
+    book = openpyxl.load_workbook(q1_run / "result1.xlsx", read_only=True)
+    cells = np.array(list(book["位置"].iter_rows(min_row=2, min_col=2, values_only=True)), float)
+    speeds = np.array(list(book["速度"].iter_rows(min_row=2, min_col=2, values_only=True)), float)
+    assert cells.shape == (448, 301) and speeds.shape == (224, 301)
+    # 6-decimal rounding: within half a unit of the 6th decimal (plus the 1e-9 m agreement).
+    assert np.max(np.abs(cells[0::2] - x)) <= 5e-7 + 1e-9
+    assert np.max(np.abs(cells[1::2] - y)) <= 5e-7 + 1e-9
+    assert np.max(np.abs(speeds - speed)) <= 5e-7 + 1e-9
+    assert np.array_equal(cells, np.round(cells, 6))
+
+
+def test_q1_table_rows(q1_run):
+    lines = (q1_run / "q1_table.csv").read_text(encoding="utf-8").splitlines()
+    assert lines[0] == ",0 s,60 s,120 s,180 s,240 s,300 s"
+    assert lines[1].startswith("龙头x (m),8.800000,")
+    assert len(lines) == 1 + 7 * 3
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "needle"),
+    [
+        ("--pitch", "-0.55", "pitch"),
+        ("--pitch", "0", "pitch"),
+        ("--pitch", "nan", "--pitch"),
+        ("--pitch", "abc", "--pitch"),
+        ("--head-speed", "0", "head_speed"),
+        ("--start-turn", "1", "start_turn"),
+        ("--t-end", "1000", "times must be <="),
+        ("--t-end", "-5", "t_end"),
+        ("--step", "0", "step"),
+    ],
+)
+def test_bad_option_is_one_line_exit_2_and_no_file(tmp_path, option, value, needle):
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [sys.executable, "-m", "experiments.cli", "q1", "--out", str(out), option, value],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2
+    assert needle in done.stderr
+    assert "Traceback" not in done.stderr
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_output_directory_whose_parent_is_missing(tmp_path, capsys):
+    with pytest.raises(SystemExit) as caught:
+        main(["q1", "--out", str(tmp_path / "no" / "such")])
+    assert caught.value.code == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_help_explains_options_with_units(capsys):
+    with pytest.raises(SystemExit):
+        main(["q1", "--help"])
+    text = capsys.readouterr().out
+    for option, unit in [("--pitch", "m"), ("--head-speed", "m/s"), ("--t-end", "s")]:
+        assert option in text and unit in text
