@@ -200,17 +200,36 @@ class TrajectorySolver:
         """du/dt by the implicit-function theorem, shape (n_handles, n_times)."""
         dg_du, dg_dt = self.model.sensitivity(u, times.reshape(1, -1), q)
         n, blocks = u.shape
-        rows, cols = dg_du.sparsity().get_triplet()
-        rows = np.asarray(rows) + n * (np.asarray(cols) // n)
-        jacobian = sp.csc_matrix(
-            (np.asarray(dg_du.nonzeros()), (rows, cols)), shape=(n * blocks, n * blocks)
-        )
-        rhs = np.asarray(dg_dt, float).T.ravel()
-        if np.all(rows >= cols):  # the chain's Jacobian: lower bidiagonal per slice
-            rates = spla.spsolve_triangular(jacobian.tocsr(), rhs, lower=True)
-        else:
-            rates = spla.spsolve(jacobian, rhs)
-        return self.model.unpack(-rates)
+        rows, cols = (np.asarray(index) for index in dg_du.sparsity().get_triplet())
+        values = np.asarray(dg_du.nonzeros())
+        rhs = -np.asarray(dg_dt, float)
+        local = cols % n
+        if np.all((rows == local) | (rows == local + 1)):
+            return _forward_substitution(rows, local, cols // n, values, rhs)
+        jacobian = sp.csc_matrix((values, (rows + n * (cols // n), cols)), shape=(n * blocks,) * 2)
+        return self.model.unpack(spla.spsolve(jacobian, rhs.T.ravel()))
+
+
+def _forward_substitution(rows, cols, blocks, values, rhs) -> np.ndarray:
+    """Solve the lower-bidiagonal chain systems of all time slices at once.
+
+    Row k of a slice's Jacobian holds d g_k / d u_k on the diagonal and
+    d g_k / d u_{k-1} below it (handle k follows handle k-1), so the rates come
+    handle by handle, vectorised over the time slices.
+    """
+    n, n_times = rhs.shape
+    diagonal = np.zeros((n, n_times))
+    below = np.zeros((n, n_times))
+    on_diagonal = rows == cols
+    diagonal[rows[on_diagonal], blocks[on_diagonal]] = values[on_diagonal]
+    below[rows[~on_diagonal], blocks[~on_diagonal]] = values[~on_diagonal]
+    if np.any(diagonal == 0.0):
+        raise np.linalg.LinAlgError("the chain Jacobian is singular: a link is tangent to the path")
+    rates = np.empty((n, n_times))
+    rates[0] = rhs[0] / diagonal[0]
+    for k in range(1, n):
+        rates[k] = (rhs[k] - below[k] * rates[k - 1]) / diagonal[k]
+    return rates
 
 
 def _rigid_bench_residual(x, y, vx, vy) -> float:
