@@ -66,7 +66,8 @@ def _command(*args: str) -> Callable[[], None]:
     return run
 
 
-CASES: list[tuple[str, Callable[[], object], float | None, int]] = [
+CASES: list[tuple[str, Callable[[], object], float | None, float]] = [
+    # (name, run, target in s or None, runs per --repeat)
     ("task1: build NLP + solve + speeds (224 x 301)", _task1_nlp, 0.5, 1),
     ("task1: the same, with the run-time root/residual checks", _task1_solve, None, 1),
     ("task1: independent solver + speeds (224 x 301)", _task1_reference, 0.05, 4),
@@ -77,6 +78,18 @@ CASES: list[tuple[str, Callable[[], object], float | None, int]] = [
         1,
     ),
     ("task1: plain-numpy + openpyxl script", _command("experiments.baselines.plain_q1"), None, 1),
+    (
+        "task2: bench-dragon q2 end to end",
+        _command("experiments.cli", "q2", "--quiet", "--out"),
+        5.0,
+        1,
+    ),
+    (
+        "task3: bench-dragon q3 end to end (31-pitch sweep)",
+        _command("experiments.cli", "q3", "--quiet", "--out"),
+        60.0,
+        0.6,
+    ),
 ]
 
 RATIOS = [
@@ -101,8 +114,9 @@ def main(argv: list[str] | None = None) -> int:
     for name, run, target, weight in CASES:
         if args.only not in name:
             continue
-        run()  # warm-up: imports, caches
-        median, runs = median_seconds(run, args.repeat * weight)
+        if weight >= 1:
+            run()  # warm-up: imports, caches (long cases are their own warm-up)
+        median, runs = median_seconds(run, max(1, round(args.repeat * weight)))
         results[name] = {"median_s": median, "runs_s": runs, "target_s": target}
         shown = f"{target:.3f}" if target else "-"
         flag = "" if target is None or median <= target else "  OVER TARGET"

@@ -9,9 +9,11 @@ file is written atomically.
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import fields
 from pathlib import Path
 
 from experiments.progress import Progress
@@ -54,10 +56,11 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress display")
 
 
-def _add_coiling_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--pitch", type=_number("m"), default=0.55, help="spiral pitch in m (default 0.55)"
-    )
+def _add_coiling_options(parser: argparse.ArgumentParser, pitch: bool = True) -> None:
+    if pitch:
+        parser.add_argument(
+            "--pitch", type=_number("m"), default=0.55, help="spiral pitch in m (default 0.55)"
+        )
     parser.add_argument(
         "--head-speed",
         type=_number("m/s"),
@@ -98,23 +101,85 @@ def build_parser() -> argparse.ArgumentParser:
     )
     q1.add_argument("--step", type=_number("s"), default=1.0, help="time step in s (default 1)")
     _add_common(q1)
+    q2 = tasks.add_parser(
+        "q2",
+        help="Task 2: the termination moment, when two benches first touch (result2.xlsx)",
+        description=(
+            "Task 2: the first moment (s) at which two non-adjacent benches touch while "
+            "coiling in, found by a termination NLP (maximise t subject to the chain and "
+            "a signed-distance non-overlap constraint) and certified by an exact rectangle "
+            "test over the whole motion. Writes result2.xlsx, q2_table.md/.csv, q2.json, "
+            "q2_contact.png and q2_gap.png."
+        ),
+    )
+    _add_coiling_options(q2)
+    _add_common(q2)
+    q3 = tasks.add_parser(
+        "q3",
+        help="Task 3: the smallest pitch that reaches the turnaround disc without collision",
+        description=(
+            "Task 3: the smallest spiral pitch (m) for which the head reaches the "
+            "turnaround disc with no two benches touching at any moment of the approach. "
+            "Sweeps the pitch (each certified by an exact rectangle test), solves a grazing "
+            "NLP with the pitch as a variable, and confirms it by certificates at the answer "
+            "+- 1e-6 m (--bisect: also by an independent bisection). Writes q3.json, "
+            "q3_pitch_sweep.png and q3_contact.png."
+        ),
+    )
+    q3.add_argument(
+        "--radius",
+        type=_number("m"),
+        default=4.5,
+        help="radius of the turnaround disc in m (default 4.5)",
+    )
+    _add_coiling_options(q3, pitch=False)
+    q3.add_argument(
+        "--sweep-from",
+        type=_number("m"),
+        default=0.30,
+        help="smallest swept pitch in m (default 0.30)",
+    )
+    q3.add_argument(
+        "--sweep-to",
+        type=_number("m"),
+        default=0.60,
+        help="largest swept pitch in m (default 0.60)",
+    )
+    q3.add_argument(
+        "--sweep-step",
+        type=_number("m"),
+        default=0.01,
+        help="pitch step of the sweep in m (default 0.01)",
+    )
+    q3.add_argument(
+        "--bisect",
+        action="store_true",
+        help="also bisect the pitch with the exact certificate alone and compare (~15 more "
+        "certificates, about 30 s)",
+    )
+    _add_common(q3)
     return parser
 
 
-def _run_q1(args: argparse.Namespace, progress: Progress) -> None:
-    from experiments.q1_coiling import CoilingSettings, run
-
-    settings = CoilingSettings(
-        pitch=args.pitch,
-        head_speed=args.head_speed,
-        start_turn=args.start_turn,
-        t_end=args.t_end,
-        step=args.step,
-    )
-    run(settings, args.out, progress)
+TASKS: dict[str, tuple[str, str]] = {
+    "q1": ("experiments.q1_coiling", "CoilingSettings"),
+    "q2": ("experiments.q2_termination", "TerminationSettings"),
+    "q3": ("experiments.q3_min_pitch", "MinPitchSettings"),
+}
+"""Sub-command -> (module with ``run(settings, out, progress)``, its settings class)."""
 
 
-TASKS: dict[str, Callable[[argparse.Namespace, Progress], None]] = {"q1": _run_q1}
+def _run_task(args: argparse.Namespace, progress: Progress) -> None:
+    """Import the task's script (only then: imports cost time) and run it.
+
+    The settings dataclass's fields have the options' names (``--head-speed``
+    -> ``head_speed``), so the settings are read off the parsed arguments.
+    """
+    module_name, settings_name = TASKS[args.task]
+    module = importlib.import_module(module_name)
+    settings_class = getattr(module, settings_name)
+    settings = settings_class(**{f.name: getattr(args, f.name) for f in fields(settings_class)})
+    module.run(settings, args.out, progress)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -124,7 +189,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     progress = Progress(args.task, stream=None if args.quiet else sys.stderr)
     try:
         args.out.mkdir(exist_ok=True)
-        TASKS[args.task](args, progress)
+        _run_task(args, progress)
     except (ValueError, OSError) as error:
         print(f"bench-dragon {args.task}: error: {error}", file=sys.stderr)
         return EXIT_USAGE

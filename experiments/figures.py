@@ -61,3 +61,105 @@ def dragon_snapshots(
     fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def bench_polygons(ax: plt.Axes, corners: np.ndarray, benches, **style) -> None:
+    """Draw the rectangles of ``benches`` from ``corners`` (n_benches, 4, 2)."""
+    from matplotlib.patches import Polygon
+
+    for j in benches:
+        ax.add_patch(Polygon(corners[j], closed=True, **style))
+
+
+def contact_figure(
+    x: np.ndarray,
+    y: np.ndarray,
+    corners: np.ndarray,
+    pair: tuple[int, int],
+    point: tuple[float, float],
+    path_xy: tuple[np.ndarray, np.ndarray],
+    title: str,
+    zoom: float = 0.12,
+) -> plt.Figure:
+    """The dragon as rectangles at one moment, the touching pair red, a zoomed inset.
+
+    Parameters
+    ----------
+    x, y
+        Handle positions at the moment, shape (n_handles,).
+    corners
+        Bench corners, shape (n_benches, 4, 2).
+    pair
+        The touching benches.
+    point
+        Where they touch; the inset shows ``zoom`` metres around it.
+    path_xy
+        Points of the path to draw underneath.
+    """
+    fig, ax = plt.subplots(figsize=(7.5, 7.5))
+    reach = 1.3 * float(np.hypot(x[0], y[0])) + 2.5
+    shown = [j for j in range(corners.shape[0]) if np.min(np.hypot(*corners[j].T)) < reach]
+    inset = ax.inset_axes([0.62, 0.62, 0.36, 0.36])
+    for axis in (ax, inset):
+        axis.plot(*path_xy, color="0.85", lw=0.8, zorder=0)
+        bench_polygons(axis, corners, shown, fc="tab:blue", ec="navy", alpha=0.25, lw=0.6)
+        bench_polygons(axis, corners, pair, fc="tab:red", ec="darkred", alpha=0.5, lw=0.8)
+        axis.plot(x, y, ".", color="navy", ms=2)
+        axis.plot(*point, "x", color="black", ms=8)
+        axis.set_aspect("equal")
+    ax.plot(x[0], y[0], "o", color="tab:red", ms=6, label="head's front handle")
+    ax.set_xlim(-reach, reach)
+    ax.set_ylim(-reach, reach)
+    inset.set_xlim(point[0] - zoom, point[0] + zoom)
+    inset.set_ylim(point[1] - zoom, point[1] + zoom)
+    inset.set_xticks([])
+    inset.set_yticks([])
+    ax.indicate_inset_zoom(inset, edgecolor="black")
+    ax.legend(loc="lower left", fontsize=8)
+    ax.set_title(title)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    return fig
+
+
+def gap_history_figure(
+    times: np.ndarray,
+    gaps: np.ndarray,
+    marks: list[tuple[float, str]],
+    title: str,
+    window: tuple[float, float] | None = None,
+    after: tuple[np.ndarray, np.ndarray] | None = None,
+) -> plt.Figure:
+    """The smallest gap between non-adjacent benches over time, with marked moments.
+
+    ``after`` (times, gaps) is drawn dashed: the motion past the first contact,
+    where the gap is negative (overlap) and may come back up.
+    """
+    fig, axes = plt.subplots(1, 2 if window else 1, figsize=(12 if window else 6.5, 4.2))
+    axes = np.atleast_1d(axes)
+    for ax, limits in zip(axes, [None, window], strict=False):
+        inside = slice(None) if limits is None else (times >= limits[0]) & (times <= limits[1])
+        ax.plot(times[inside], 1000 * gaps[inside], "-", color="tab:blue", lw=0.9)
+        if after is not None:
+            ax.plot(
+                after[0],
+                1000 * after[1],
+                "--",
+                color="tab:orange",
+                lw=0.9,
+                label="after the first contact",
+            )
+            ax.legend(loc="upper right", fontsize=8)
+        ax.axhline(0.0, color="black", lw=0.6)
+        for t, label in marks:
+            ax.axvline(t, color="tab:red", lw=0.8, ls="--")
+            ax.annotate(label, (t, 0), textcoords="offset points", xytext=(4, 8), fontsize=8)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("smallest gap (mm)")
+        if limits is not None:
+            ax.set_xlim(*limits)
+            ax.set_ylim(-60, 60)
+            ax.set_title("zoom on the last turns")
+    axes[0].set_title(title, fontsize=10)
+    fig.tight_layout()
+    return fig

@@ -42,3 +42,8 @@ class Progress:
         self.seconds[name] = self.seconds.get(name, 0.0) + elapsed
         if self.stream is not None:
             print(f" {elapsed:.2f} s", file=self.stream, flush=True)
+
+    def tick(self, mark: str = ".") -> None:
+        """Show one unit of progress inside the current step (a dot per pitch, ...)."""
+        if self.stream is not None:
+            print(mark, end="", file=self.stream, flush=True)

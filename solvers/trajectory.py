@@ -42,11 +42,13 @@ class Trajectory:
     """Handles' parameters, positions and velocities over time.
 
     Every array has shape (n_handles, n_times), handle 0 (the head's front
-    handle) first; ``times`` has shape (n_times,).
+    handle) first; ``times`` has shape (n_times,). ``u`` holds the path
+    parameters and ``du_dt`` their rates (implicit-function theorem).
     """
 
     times: np.ndarray
     u: np.ndarray
+    du_dt: np.ndarray
     x: np.ndarray
     y: np.ndarray
     vx: np.ndarray
@@ -184,6 +186,7 @@ class TrajectorySolver:
         return Trajectory(
             times=times,
             u=u,
+            du_dt=du_dt,
             x=sample.x,
             y=sample.y,
             vx=vx,

@@ -1,0 +1,171 @@
+"""Task 2: the termination moment, result2.xlsx, the contact and the gap history.
+
+``solvers.termination`` finds the moment (certificate + termination NLP, each
+checking the other); this script checks the dragon at that moment against the
+independent solver and writes the xlsx, the 7-handle table, a JSON summary and
+two figures: the contact with a zoomed inset, and the smallest gap over time.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from experiments.atomic import atomic_write_json
+from experiments.figures import contact_figure, gap_history_figure, save_figure
+from experiments.progress import Progress
+from experiments.tables import CONTEST_TABLE_HANDLES, write_table
+from experiments.xlsx import template_path, write_snapshot_workbook
+from formulation.dragon import Dragon
+from formulation.paths import ArchimedeanSpiral
+from solvers import rectangles
+from solvers.certificate import spiral_motion
+from solvers.coiling import reachable_time
+from solvers.path_eval import PathEvaluator
+from solvers.termination import Termination, termination
+from solvers.verification import verify_coiling
+
+
+@dataclass(frozen=True)
+class TerminationSettings:
+    """Parameters of Task 2 (as for Task 1, without a time grid)."""
+
+    pitch: float = 0.55
+    head_speed: float = 1.0
+    start_turn: float = 16.0
+
+
+def run(settings: TerminationSettings, out: Path, progress: Progress | None = None) -> dict:
+    """Compute Task 2 and write its files into ``out``; return the summary."""
+    progress = progress or Progress("q2", stream=None)
+    out = Path(out)
+    dragon = Dragon()
+    with progress.step("certifying the motion and solving the termination NLP"):
+        found = termination(settings.pitch, settings.start_turn, settings.head_speed, dragon)
+    at = found.trajectory
+    with progress.step("checking the dragon at that moment against the independent solver"):
+        agreement = verify_coiling(
+            at, settings.pitch, settings.start_turn, settings.head_speed, dragon
+        )
+    with progress.step("writing result2.xlsx and the 7-handle table"):
+        write_snapshot_workbook(
+            template_path("result2.xlsx"),
+            out / "result2.xlsx",
+            at.x[:, 0],
+            at.y[:, 0],
+            at.speed[:, 0],
+        )
+        for suffix in (".md", ".csv"):
+            write_table(out / f"q2_table{suffix}", at.times, at.x, at.y, at.speed)
+    with progress.step("drawing q2_contact.png and q2_gap.png"):
+        _figures(found, settings, dragon, out)
+    summary = {
+        "task": "q2",
+        "parameters": asdict(settings),
+        "termination_time": found.time,
+        "contact": {
+            "benches": list(found.pair),
+            "corner": {"bench": found.corner[0], "corner": found.corner[1]},
+            "edge": {"bench": found.edge[0], "edge": found.edge[1]},
+            "exact_signed_distance_m": found.contact_gap,
+            "bench_numbering": "0 = the head bench, 1.. = body benches, 222 = the tail",
+        },
+        "certificate": {
+            "no_contact_before_s": found.certificate.t_lo,
+            "overlap_at_s": found.certificate.t_hi,
+            "certified_gap_lower_bound_up_to_contact_m": found.certificate.min_gap_bound,
+            "nearest_miss": found.certificate.closest,
+            "motion_evaluations": found.certificate.n_motion_calls,
+            "pair_evaluations": found.certificate.n_pair_evaluations,
+        },
+        "nlp": {**found.nlp, "bracket_s": list(found.bracket)},
+        "nlp_minus_certificate_s": found.time - found.certificate.t_hi,
+        "independent_solver_disagreement": agreement.as_dict(),
+        "solver": {
+            "status": at.status,
+            "max_link_residual_m": at.link_residual,
+            "max_head_residual_m": at.head_residual,
+        },
+        "table_handles": list(CONTEST_TABLE_HANDLES),
+        "seconds": {"termination": found.seconds, "steps": dict(progress.seconds)},
+    }
+    atomic_write_json(out / "q2.json", summary)
+    return summary
+
+
+def _figures(found: Termination, settings: TerminationSettings, dragon: Dragon, out: Path) -> None:
+    at = found.trajectory
+    spiral = ArchimedeanSpiral(settings.pitch)
+    angle = np.linspace(0, float(at.u.max()) + 2 * math.pi, 6000)
+    path_xy = PathEvaluator(spiral, spiral.params).points(angle)
+    corners = rectangles.bench_corners(at.x[:, 0], at.y[:, 0], dragon)
+    bench, corner = found.corner
+    point = tuple(corners[bench, rectangles.CORNER_NAMES.index(corner)])
+    i, j = found.pair
+    fig = contact_figure(
+        at.x[:, 0],
+        at.y[:, 0],
+        corners,
+        found.pair,
+        point,
+        path_xy,
+        f"t = {found.time:.6f} s: the {corner} corner of bench {bench} touches "
+        f"the {found.edge[1]} of bench {found.edge[0]}",
+    )
+    save_figure(fig, out / "q2_contact.png")
+    history = found.certificate
+    motion = spiral_motion(
+        settings.pitch, settings.head_speed, 2 * math.pi * settings.start_turn, dragon
+    )
+    latest = reachable_time(dragon, settings.pitch, settings.start_turn, settings.head_speed)
+    window = (max(0.0, found.time - 15.0 / settings.head_speed), latest)
+    after = np.linspace(found.time, latest, 300)
+    fig = gap_history_figure(
+        np.asarray(history.history_times),
+        np.asarray(history.history_min_gap),
+        [(found.time, f"first contact {found.time:.4f} s, benches {i} & {j}")],
+        "Smallest gap between non-adjacent benches (certified part)",
+        window=window,
+        after=(after, smallest_gaps(motion, dragon, after)),
+    )
+    save_figure(fig, out / "q2_gap.png")
+
+
+def smallest_gaps(motion, dragon: Dragon, times: np.ndarray, exact_below: float = 0.01):
+    """Smallest signed distance over all non-adjacent pairs at each time (m).
+
+    The separating-axis value (exact when benches overlap or touch, a lower
+    bound when apart) screens the pairs; where it is below ``exact_below`` the
+    exact signed distance replaces it. So the curve is exact wherever it is
+    below ``exact_below``, which is all the figure is about. Pairs more than
+    0.5 m apart by their circumscribed circles at all of 20 sample times are
+    left out: no pair closes 0.5 m between two samples.
+    """
+    x, y, _, _ = motion(times)
+    frames = rectangles.bench_frames(x, y, dragon)
+    centre = np.stack([frames.cx, frames.cy], axis=-1)
+    reach = np.hypot(frames.half_u, frames.half_v)
+    i, j = np.triu_indices(dragon.n_benches, k=2)
+    sampled = slice(None, None, max(1, times.size // 20))
+    apart = np.linalg.norm(centre[i, sampled] - centre[j, sampled], axis=2)
+    near = np.flatnonzero((apart - reach[i, sampled] - reach[j, sampled]).min(axis=1) < 0.5)
+    i, j = i[near], j[near]
+    gap = rectangles.separating_axis_gap(_frames(frames, i), _frames(frames, j))
+    close = gap < exact_below
+    corners = rectangles.bench_corners(x, y, dragon)
+    pair, moment = np.nonzero(close)
+    exact = rectangles.signed_distance(corners[i[pair], moment], corners[j[pair], moment])
+    gap[close] = exact.distance
+    return gap.min(axis=0)
+
+
+def _frames(frames: rectangles.RectangleFrames, benches: np.ndarray) -> rectangles.RectangleFrames:
+    return rectangles.RectangleFrames(**{k: v[benches] for k, v in vars(frames).items()})
+
+
+if __name__ == "__main__":
+    sys.exit(run(TerminationSettings(), Path("results"), Progress("q2")) and 0)

@@ -1,0 +1,202 @@
+"""Task 3: the smallest pitch that reaches the turnaround disc, with its evidence.
+
+``solvers.min_pitch`` sweeps the pitch (each pitch certified exactly), polishes
+the answer with the grazing NLP and confirms it by certificates just above
+and below (and, on request, by an independent bisection). This script writes q3.json and two
+figures: the sweep (smallest gap over the approach against the pitch) and the
+dragon at the binding moment.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from experiments.atomic import atomic_write_json
+from experiments.figures import contact_figure, plt, save_figure
+from experiments.progress import Progress
+from formulation.dragon import Dragon
+from formulation.paths import ArchimedeanSpiral
+from solvers import rectangles
+from solvers.coiling import coiling_trajectory
+from solvers.min_pitch import Approach, MinPitch, min_pitch
+from solvers.path_eval import PathEvaluator
+
+
+@dataclass(frozen=True)
+class MinPitchSettings:
+    """Parameters of Task 3.
+
+    Attributes
+    ----------
+    radius
+        Radius of the turnaround disc (m).
+    head_speed
+        Head speed (m/s); the answer does not depend on it.
+    start_turn
+        Turn on which the head starts.
+    sweep_from, sweep_to, sweep_step
+        The pitches swept (m).
+    bisect
+        Also bisect the sweep's bracket with the certificate alone and compare.
+    """
+
+    radius: float = 4.5
+    head_speed: float = 1.0
+    start_turn: float = 16.0
+    sweep_from: float = 0.30
+    sweep_to: float = 0.60
+    sweep_step: float = 0.01
+    bisect: bool = False
+
+    def pitches(self) -> np.ndarray:
+        """The swept pitches, validated."""
+        for name in ("sweep_from", "sweep_to", "sweep_step"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0 m, got {value!r}")
+        if self.sweep_to <= self.sweep_from:
+            raise ValueError(
+                f"sweep_to must be > sweep_from = {self.sweep_from} m, got {self.sweep_to!r}"
+            )
+        count = math.floor((self.sweep_to - self.sweep_from) / self.sweep_step + 1e-9) + 1
+        if not 3 <= count <= 400:
+            raise ValueError(
+                f"sweep_step must give 3..400 pitches between {self.sweep_from} and "
+                f"{self.sweep_to} m, got {self.sweep_step!r} ({count} pitches)"
+            )
+        return np.round(self.sweep_from + self.sweep_step * np.arange(count), 12)
+
+
+def run(settings: MinPitchSettings, out: Path, progress: Progress | None = None) -> dict:
+    """Compute Task 3 and write its files into ``out``; return the summary."""
+    progress = progress or Progress("q3", stream=None)
+    out = Path(out)
+    dragon = Dragon()
+    pitches = settings.pitches()
+    with progress.step(f"sweeping {pitches.size} pitches, solving the grazing NLP, certifying"):
+        found = min_pitch(
+            pitches,
+            settings.radius,
+            settings.start_turn,
+            settings.head_speed,
+            dragon,
+            report=lambda approach: progress.tick("." if approach.feasible else "x"),
+            bisect=settings.bisect,
+        )
+    with progress.step("drawing q3_pitch_sweep.png and q3_contact.png"):
+        save_figure(_sweep_figure(found), out / "q3_pitch_sweep.png")
+        save_figure(_contact_figure(found, settings, dragon), out / "q3_contact.png")
+    contact = found.contact
+    summary = {
+        "task": "q3",
+        "parameters": asdict(settings),
+        "min_pitch": found.pitch,
+        "binding_contact": {
+            "benches": sorted([contact.corner_bench, contact.edge_bench]),
+            "corner": {
+                "bench": contact.corner_bench,
+                "corner": rectangles.CORNER_NAMES[contact.corner],
+            },
+            "edge": {"bench": contact.edge_bench, "edge": rectangles.EDGE_NAMES[contact.edge]},
+            "time_s": found.t,
+            "head_radius_m": found.head_radius,
+            "head_polar_angle_rad": found.head_polar_angle,
+            "at_the_disc_boundary": found.at_end,
+            "bench_numbering": "0 = the head bench, 1.. = body benches, 222 = the tail",
+        },
+        "evidence": {
+            "bisection_bracket_m": list(found.bisection)
+            if found.bisection
+            else "not run here (--bisect runs it; tests/test_min_pitch.py always does)",
+            "certificate_above": _evidence(found.above),
+            "certificate_below": _evidence(found.below),
+            "grazing_nlp": found.nlp,
+        },
+        "monotone_in_pitch": not found.islands,
+        "feasible_islands_below_m": [list(island) for island in found.islands],
+        "sweep": [_evidence(a) for a in found.sweep],
+        "seconds": {"min_pitch": found.seconds, "steps": dict(progress.seconds)},
+    }
+    atomic_write_json(out / "q3.json", summary)
+    return summary
+
+
+def _evidence(approach: Approach) -> dict:
+    c = approach.certificate
+    entry = {"pitch_m": approach.pitch, "collision_free": approach.feasible}
+    if approach.feasible:
+        entry["certified_min_gap_m"] = c.min_gap_bound
+        entry["nearest_miss"] = c.closest
+    else:
+        # the sweep stops at the first proven overlap, without locating the first contact
+        entry["overlap_proven_at_s"] = c.t_hi
+        entry["overlapping_benches"] = list(c.pair)
+        entry["no_contact_before_s"] = c.t_lo
+    return entry
+
+
+def _sweep_figure(found: MinPitch) -> plt.Figure:
+    pitches = np.array([a.pitch for a in found.sweep])
+    gaps = np.array([a.smallest_gap for a in found.sweep])
+    ok = np.array([a.feasible for a in found.sweep])
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    ax.plot(pitches[ok], 1000 * gaps[ok], "o-", color="tab:blue", ms=4, label="collision-free")
+    ax.plot(pitches[~ok], 0 * pitches[~ok], "x", color="tab:red", ms=6, label="benches touch")
+    for a in found.sweep:
+        if a.feasible:
+            i, j = a.certificate.closest["pair"]
+            ax.annotate(
+                f"{i}-{j}",
+                (a.pitch, 1000 * a.smallest_gap),
+                fontsize=6,
+                textcoords="offset points",
+                xytext=(0, 5),
+                ha="center",
+            )
+    ax.axvline(found.pitch, color="black", ls="--", lw=0.8)
+    ax.annotate(
+        f"min pitch {found.pitch:.6f} m",
+        (found.pitch, 0),
+        textcoords="offset points",
+        xytext=(6, 30),
+        fontsize=9,
+    )
+    ax.set_xlabel("pitch (m)")
+    ax.set_ylabel("smallest gap during the approach (mm)")
+    ax.set_title("Nearest miss on the way to the turnaround disc (pair of benches marked)")
+    ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def _contact_figure(found: MinPitch, settings: MinPitchSettings, dragon: Dragon) -> plt.Figure:
+    at = coiling_trajectory(
+        np.array([found.t]), found.pitch, settings.start_turn, settings.head_speed, dragon
+    )
+    spiral = ArchimedeanSpiral(found.pitch)
+    angle = np.linspace(0, float(at.u.max()) + 2 * math.pi, 6000)
+    path_xy = PathEvaluator(spiral, spiral.params).points(angle)
+    corners = rectangles.bench_corners(at.x[:, 0], at.y[:, 0], dragon)
+    c = found.contact
+    fig = contact_figure(
+        at.x[:, 0],
+        at.y[:, 0],
+        corners,
+        (c.corner_bench, c.edge_bench),
+        tuple(corners[c.corner_bench, c.corner]),
+        path_xy,
+        f"pitch {found.pitch:.6f} m: bench {c.corner_bench}'s "
+        f"{rectangles.CORNER_NAMES[c.corner]} corner grazes bench {c.edge_bench}",
+    )
+    disc = np.linspace(0, 2 * np.pi, 400)
+    fig.axes[0].plot(settings.radius * np.cos(disc), settings.radius * np.sin(disc), "k:", lw=1)
+    return fig
+
+
+if __name__ == "__main__":
+    sys.exit(run(MinPitchSettings(), Path("results"), Progress("q3")) and 0)
