@@ -58,6 +58,15 @@ def _task1_reference() -> None:
     reference.rigid_bench_speeds(0.55, theta, 1.0)
 
 
+def _task4_nlp() -> float:
+    from formulation.turnaround import s_curve
+    from solvers.turnaround import TurnaroundSolver
+
+    solver = TurnaroundSolver(Dragon(), 201)
+    clock = solver.solve(np.arange(-100.0, 101.0), 1.0, 0.0, s_curve(1.7, 4.5, 2.0).path_params())
+    return clock.seconds["build"] + sum(clock.seconds[k] for k in ("guess", "solve", "speeds"))
+
+
 def _command(*args: str) -> Callable[[], None]:
     def run() -> None:
         with tempfile.TemporaryDirectory() as out:
@@ -87,6 +96,13 @@ CASES: list[tuple[str, Callable[[], object], float | None, float]] = [
     (
         "task3: bench-dragon q3 end to end (31-pitch sweep)",
         _command("experiments.cli", "q3", "--quiet", "--out"),
+        60.0,
+        0.6,
+    ),
+    ("task4: build NLP + solve + speeds (224 x 201)", _task4_nlp, 1.0, 1),
+    (
+        "task4: bench-dragon q4 end to end (certificates, shortest curve)",
+        _command("experiments.cli", "q4", "--quiet", "--out"),
         60.0,
         0.6,
     ),

@@ -158,6 +158,38 @@ def build_parser() -> argparse.ArgumentParser:
         "certificates, about 30 s)",
     )
     _add_common(q3)
+    q4 = tasks.add_parser(
+        "q4",
+        help="Task 4: the S-shaped turnaround, every handle from -100 s to 100 s (result4.xlsx)",
+        description=(
+            "Task 4: the dragon coils in, turns around inside the disc along two tangent "
+            "circular arcs and coils out; positions (m) and speeds (m/s) of all handles "
+            "every second from -100 s to 100 s (t = 0: the head enters the S-curve). Writes "
+            "result4.xlsx, q4_table.md/.csv, q4.json, q4_path.png and q4_speeds.png."
+        ),
+    )
+    q4.add_argument(
+        "--pitch", type=_number("m"), default=1.7, help="pitch of the in-spiral in m (default 1.7)"
+    )
+    q4.add_argument(
+        "--radius",
+        type=_number("m"),
+        default=4.5,
+        help="radius of the turnaround disc in m (default 4.5)",
+    )
+    q4.add_argument(
+        "--ratio",
+        type=_number("1"),
+        default=2.0,
+        help="first arc's radius over the second's (default 2)",
+    )
+    q4.add_argument(
+        "--head-speed",
+        type=_number("m/s"),
+        default=1.0,
+        help="speed of the head's front handle in m/s (default 1)",
+    )
+    _add_common(q4)
     return parser
 
 
@@ -165,6 +197,7 @@ TASKS: dict[str, tuple[str, str]] = {
     "q1": ("experiments.q1_coiling", "CoilingSettings"),
     "q2": ("experiments.q2_termination", "TerminationSettings"),
     "q3": ("experiments.q3_min_pitch", "MinPitchSettings"),
+    "q4": ("experiments.q4_turnaround", "Q4Settings"),
 }
 """Sub-command -> (module with ``run(settings, out, progress)``, its settings class)."""
 

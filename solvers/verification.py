@@ -57,13 +57,27 @@ def verify_coiling(
     )
     x, y = reference.spiral_points(pitch, theta)
     speed = reference.rigid_bench_speeds(pitch, theta, head_speed)
+    return compare(trajectory, x, y, speed, "the NLP")
+
+
+def compare(
+    trajectory: Trajectory, x: np.ndarray, y: np.ndarray, speed: np.ndarray, what: str
+) -> Agreement:
+    """Largest disagreements of ``trajectory`` with independent positions and speeds.
+
+    Raises
+    ------
+    VerificationError
+        If a position differs by more than ``POSITION_TOL`` or a speed by more
+        than ``SPEED_TOL``; the message names ``what`` was compared.
+    """
     agreement = Agreement(
         position=float(np.max(np.hypot(x - trajectory.x, y - trajectory.y))),
         speed=float(np.max(np.abs(speed - trajectory.speed))),
     )
     if not (agreement.position <= POSITION_TOL and agreement.speed <= SPEED_TOL):
         raise VerificationError(
-            f"the NLP and the independent solver disagree: positions by "
+            f"{what} and the independent solver disagree: positions by "
             f"{agreement.position:.3e} m (allowed {POSITION_TOL:.0e}), speeds by "
             f"{agreement.speed:.3e} m/s (allowed {SPEED_TOL:.0e})"
         )

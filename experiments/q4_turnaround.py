@@ -1,0 +1,371 @@
+"""Task 4: turning around on the S-curve, every handle every second, result4.xlsx.
+
+The script only orchestrates: it builds the S-curve (``formulation.turnaround``),
+asks ``solvers.turnaround`` for the motion from -100 s to 100 s (one Ipopt
+solve), checks it against the independent numpy solver, and writes the xlsx,
+the 7-handle table, a JSON summary and two figures. It also answers the
+contest's question whether another ratio of the arcs gives a shorter curve.
+
+The summary is a dict of sections (``s_curve``, ``shortening``, ``motion``,
+...), each made by one function, so that later studies (the smallest gap
+between benches over the motion, the shortest collision-free S-curve) are
+further sections with no change to the existing ones.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from experiments.atomic import atomic_write_json
+from experiments.figures import save_figure
+from experiments.progress import Progress
+from experiments.tables import CONTEST_TABLE_HANDLES, write_table
+from experiments.xlsx import template_path, write_motion_workbook
+from formulation.dragon import Dragon
+from formulation.turnaround import TurnaroundGeometry, TurnaroundPath, s_curve, s_curve_length
+from solvers import turnaround_reference
+from solvers.certificate import certify
+from solvers.path_eval import PathEvaluator
+from solvers.trajectory import Trajectory
+from solvers.turnaround import (
+    reference_curve,
+    shortest_entry,
+    turnaround_trajectory,
+    verify_turnaround,
+)
+
+CONTEST_TIMES = np.arange(-100.0, 101.0)
+"""The time grid of the contest's template result4.xlsx: -100, -99, ..., 100 s."""
+TABLE_TIMES = np.array([-100.0, -50.0, 0.0, 50.0, 100.0])
+"""The moments of the contest's table."""
+LENGTH_RATIOS = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0)
+"""Ratios r1 / r2 at which the S-curve's length is tabulated."""
+LENGTH_TOL = 1e-9
+"""Lengths (m) closer than this count as equal in the shortening verdict."""
+
+
+@dataclass(frozen=True)
+class Q4Settings:
+    """Parameters of Task 4.
+
+    Attributes
+    ----------
+    pitch
+        Pitch of the in-spiral (m); the out-spiral is its point reflection.
+    radius
+        Radius of the turnaround disc (m).
+    ratio
+        Radius of the first arc over that of the second.
+    head_speed
+        Speed of the head's front handle along the path (m/s).
+    """
+
+    pitch: float = 1.7
+    radius: float = 4.5
+    ratio: float = 2.0
+    head_speed: float = 1.0
+
+
+def run(settings: Q4Settings, out: Path, progress: Progress | None = None) -> dict:
+    """Compute Task 4 and write its files into ``out``; return the summary."""
+    progress = progress or Progress("q4", stream=None)
+    out = Path(out)
+    dragon = Dragon()
+    times = CONTEST_TIMES
+    with progress.step("constructing the S-curve"):
+        geometry = s_curve(settings.pitch, settings.radius, settings.ratio)
+    with progress.step("solving the motion as one NLP"):
+        motion = turnaround_trajectory(
+            times, settings.pitch, settings.radius, settings.ratio, settings.head_speed, dragon
+        )
+    with progress.step("checking against the independent solver"):
+        agreement = verify_turnaround(motion, geometry, settings.head_speed, dragon)
+    with progress.step("writing result4.xlsx"):
+        write_motion_workbook(
+            template_path("result4.xlsx"), out / "result4.xlsx", motion.x, motion.y, motion.speed
+        )
+    columns = np.searchsorted(times, TABLE_TIMES)
+    with progress.step("writing the 7-handle table"):
+        for suffix in (".md", ".csv"):
+            write_table(
+                out / f"q4_table{suffix}",
+                times[columns],
+                motion.x[:, columns],
+                motion.y[:, columns],
+                motion.speed[:, columns],
+            )
+    with progress.step("drawing q4_path.png and q4_speeds.png"):
+        save_figure(path_figure(geometry, motion, columns), out / "q4_path.png")
+        save_figure(speeds_figure(motion), out / "q4_speeds.png")
+    with progress.step("tabulating the S-curve's length against the ratio"):
+        shortening = shortening_section(settings, dragon)
+    with progress.step("certifying that no benches touch from -100 s to 100 s"):
+        clearance = min_gap_section(geometry, settings.head_speed, dragon, times)
+    with progress.step("finding and certifying the shortest S-curve inside the disc"):
+        shortest = shortest_section(settings, dragon, times)
+    summary = {
+        "task": "q4",
+        "parameters": asdict(settings),
+        "s_curve": geometry.as_dict(),
+        "shortening": shortening,
+        "motion": motion_section(motion, geometry, dragon),
+        "solver": solver_section(motion),
+        "independent_solver_disagreement": agreement.as_dict(),
+        "min_gap": clearance,
+        "shortest_collision_free": {
+            **shortest,
+            "contest_max_handle_speed_m_per_s": float(motion.speed.max()),
+        },
+        "table_handles": list(CONTEST_TABLE_HANDLES),
+        "result4_xlsx": "result4.xlsx",
+        "seconds": {"solver": motion.seconds, "steps": dict(progress.seconds)},
+    }
+    atomic_write_json(out / "q4.json", summary)
+    return summary
+
+
+def min_gap_section(
+    geometry: TurnaroundGeometry, head_speed: float, dragon: Dragon, times: np.ndarray
+) -> dict:
+    """The certified smallest gap between non-adjacent benches over ``times``' span.
+
+    The exact certificate of Task 2 runs on the independent solver's motion
+    along the composite path; a contact makes the run fail, since the
+    contest's turnaround is meant to be collision-free.
+    """
+    motion = turnaround_reference.motion(reference_curve(geometry), dragon.link_lengths, head_speed)
+    # speeds kink where handles cross the joints: allow a wider rate margin than on the spiral
+    found = certify(motion, dragon, float(times[0]), float(times[-1]), rate_margin=1.0)
+    if found.contact:
+        raise RuntimeError(
+            f"benches {found.pair} touch at {found.t_hi:.6f} s during the turnaround "
+            f"(pitch {geometry.pitch} m, radius {geometry.radius} m, ratio {geometry.ratio})"
+        )
+    return {
+        "window_s": [float(times[0]), float(times[-1])],
+        "certified_min_gap_m": found.min_gap_bound,
+        "nearest_miss": found.closest,
+        "motion_evaluations": found.n_motion_calls,
+        "pair_evaluations": found.n_pair_evaluations,
+    }
+
+
+def shortest_section(settings: Q4Settings, dragon: Dragon, times: np.ndarray) -> dict:
+    """The shortest S-curve inside the disc, entered further in, certified collision-free.
+
+    Entering the S-curve at a point of the in-spiral inside the disc shortens
+    it; the smaller arc shrinks too, until the head's bench no longer fits as
+    its chord: that is the binding constraint (:func:`shortest_entry`). The
+    motion along it is solved by the same NLP, checked by the independent
+    solver, and certified free of contacts by the exact test.
+    """
+    geometry = shortest_entry(settings.pitch, settings.radius, settings.ratio, dragon)
+    motion = turnaround_trajectory(
+        times,
+        settings.pitch,
+        settings.radius,
+        settings.ratio,
+        settings.head_speed,
+        dragon,
+        entry_theta=geometry.entry_theta,
+    )
+    agreement = verify_turnaround(motion, geometry, settings.head_speed, dragon)
+    clearance = min_gap_section(geometry, settings.head_speed, dragon, times)
+    contest = s_curve(settings.pitch, settings.radius, settings.ratio)
+    return {
+        "s_curve": geometry.as_dict(),
+        "entry_radius_m": geometry.b * geometry.entry_theta,
+        "length_m": geometry.length,
+        "shorter_than_contest_by_m": contest.length - geometry.length,
+        "binding_constraint": (
+            f"the head's {float(dragon.link_lengths.max())} m link just fits as a chord of "
+            f"the second arc (radius {geometry.arc2.radius:.6f} m); no benches touch"
+        ),
+        "min_gap": clearance,
+        "max_handle_speed_m_per_s": float(motion.speed.max()),
+        "contest_max_handle_speed_m_per_s": None,
+        "independent_solver_disagreement": agreement.as_dict(),
+    }
+
+
+def shortening_section(settings: Q4Settings, dragon: Dragon, ratios=LENGTH_RATIOS) -> dict:
+    """The S-curve's length for several ratios, by both constructions, and the verdict.
+
+    Each ratio is constructed twice: in closed form and by the independent
+    solver's numerical tangency equation, so the table itself checks the claim
+    that the length does not depend on the ratio. ``head_link_fits_both_arcs``
+    says whether the dragon could take that S-curve at all (both radii at least
+    half the head's link, :func:`solvers.turnaround.check_dragon_fits`).
+    """
+    longest = float(dragon.link_lengths.max())
+    rows = []
+    for ratio in ratios:
+        geometry = s_curve(settings.pitch, settings.radius, ratio)
+        rows.append(
+            {
+                "ratio": ratio,
+                "r1_m": geometry.arc1.radius,
+                "r2_m": geometry.arc2.radius,
+                "turning_angle_rad": abs(geometry.arc1.turn),
+                "length_m": geometry.length,
+                "independent_length_m": reference_curve(geometry).length,
+                "head_link_fits_both_arcs": 2 * min(geometry.arc1.radius, geometry.arc2.radius)
+                >= longest,
+            }
+        )
+    lengths = [row[key] for row in rows for key in ("length_m", "independent_length_m")]
+    formula = s_curve_length(settings.pitch, settings.radius)
+    deviation = max(abs(v - formula) for v in lengths)
+    return {
+        "question": "Can the arcs be adjusted, keeping every tangency, so that the S-curve "
+        "is shorter?",
+        "answer": "No. With the entry and exit fixed, both arcs turn by 2 arctan(theta_E) and "
+        "r1 + r2 = R sqrt(1 + theta_E^2) / theta_E for every ratio, so the length "
+        "L = 2 b sqrt(1 + theta_E^2) arctan(theta_E) does not depend on the ratio; only the "
+        "split of the turn between the arcs and the tangent point (on the chord, dividing it "
+        "ratio : 1) move. A shorter S-curve needs an entry point further in.",
+        "shorter_by_another_ratio": deviation > LENGTH_TOL,
+        "length_formula_m": formula,
+        "length_by_ratio": rows,
+        "largest_deviation_from_formula_m": deviation,
+    }
+
+
+def motion_section(motion: Trajectory, geometry: TurnaroundGeometry, dragon: Dragon) -> dict:
+    """Where the dragon is at the ends of the time grid, and its speed range."""
+    first, last = 0, motion.times.size - 1
+    return {
+        "n_handles": dragon.n_handles,
+        "n_times": int(motion.times.size),
+        "times_s": [float(motion.times[first]), float(motion.times[last])],
+        "tail_behind_entry_at_start_m": float(motion.u[-1, first]),
+        "tail_behind_entry_at_end_m": float(motion.u[-1, last]),
+        "head_out_along_out_spiral_at_end_m": float(-motion.u[0, last] - geometry.length),
+        "speed_range_m_per_s": [float(motion.speed.min()), float(motion.speed.max())],
+    }
+
+
+def solver_section(motion: Trajectory) -> dict:
+    """Ipopt's status and the residuals checked after the solve."""
+    return {
+        "status": motion.status,
+        "iterations": motion.iterations,
+        "max_link_residual_m": motion.link_residual,
+        "max_head_residual_m": motion.head_residual,
+        "max_rigid_bench_residual_m_per_s": motion.rigid_bench_residual,
+    }
+
+
+def _path_pieces(geometry: TurnaroundGeometry, u_max: float, u_min: float) -> list:
+    """(label, colour, points) of the four pieces, for the figure."""
+    path = TurnaroundPath(geometry)
+    evaluator = PathEvaluator(path, path.params)
+    _, joint, end = geometry.joints
+    pieces = [
+        ("in-spiral", "0.6", np.linspace(0.0, u_max, 6000)),
+        ("arc 1", "tab:red", np.linspace(joint, 0.0, 200)),
+        ("arc 2", "tab:orange", np.linspace(end, joint, 200)),
+        ("out-spiral", "tab:cyan", np.linspace(min(u_min, end), end, 2000)),
+    ]
+    return [(label, colour, evaluator.points(u)) for label, colour, u in pieces]
+
+
+def _draw_path(ax: plt.Axes, geometry: TurnaroundGeometry, pieces: list, legend: bool) -> None:
+    disc = plt.Circle((0, 0), geometry.radius, fill=False, ls="--", color="0.3", lw=0.8)
+    ax.add_patch(disc)
+    for label, colour, (x, y) in pieces:
+        wide = label.startswith("arc")
+        ax.plot(x, y, color=colour, lw=2.0 if wide else 0.8, label=label if legend else None)
+    ax.set_aspect("equal")
+    ax.tick_params(labelsize=7)
+
+
+def path_figure(
+    geometry: TurnaroundGeometry, motion: Trajectory, columns: np.ndarray
+) -> plt.Figure:
+    """The S-curve up close, then the dragon on the whole path at the table's moments."""
+    pieces = _path_pieces(geometry, float(motion.u.max()) + 5.0, float(motion.u.min()))
+    fig, axes = plt.subplots(2, 3, figsize=(13, 8.8))
+    ax = axes.flat[0]
+    _draw_path(ax, geometry, pieces, legend=True)
+    for arc, colour in ((geometry.arc1, "tab:red"), (geometry.arc2, "tab:orange")):
+        ax.plot(*arc.centre, "+", color=colour, ms=9)
+    named = (("entry", geometry.entry), ("tangent point", geometry.tangent_point))
+    for name, point in (*named, ("exit", geometry.exit)):
+        ax.plot(*point, "o", color="black", ms=4)
+        ax.annotate(name, point, textcoords="offset points", xytext=(4, 4), fontsize=7)
+    reach = 1.15 * geometry.radius
+    ax.set_xlim(-reach, reach)
+    ax.set_ylim(-reach, reach)
+    ax.legend(loc="lower left", fontsize=7)
+    ax.set_title(
+        f"S-curve: L = {geometry.length:.6f} m, r1 = {geometry.arc1.radius:.4f} m, "
+        f"r2 = {geometry.arc2.radius:.4f} m",
+        fontsize=9,
+    )
+    reach = 1.05 * float(np.max(np.hypot(motion.x[:, columns], motion.y[:, columns])))
+    for ax, j in zip(axes.flat[1:], columns, strict=True):
+        _draw_path(ax, geometry, pieces, legend=False)
+        ax.plot(motion.x[:, j], motion.y[:, j], "-", color="tab:blue", lw=1.0)
+        ax.plot(motion.x[0, j], motion.y[0, j], "o", color="tab:red", ms=5)
+        ax.plot(motion.x[-1, j], motion.y[-1, j], "s", color="tab:green", ms=4)
+        ax.set_xlim(-reach, reach)
+        ax.set_ylim(-reach, reach)
+        ax.set_title(f"t = {motion.times[j]:g} s", fontsize=9)
+    fig.suptitle(
+        f"Turning around: pitch {geometry.pitch} m, disc radius {geometry.radius} m, "
+        f"ratio {geometry.ratio:g} (red dot: head's front handle, green: tail's rear handle)"
+    )
+    fig.tight_layout()
+    return fig
+
+
+def _plain_label(k: int, n_handles: int) -> str:
+    """A handle's name in plain ASCII (matplotlib's default font has no CJK glyphs)."""
+    if k == 0:
+        return "head"
+    if k >= n_handles - 2:
+        return "tail front" if k == n_handles - 2 else "tail rear"
+    return f"body {k}"
+
+
+def speeds_figure(motion: Trajectory, handles=CONTEST_TABLE_HANDLES) -> plt.Figure:
+    """Speeds over time: the table's handles as curves, every handle as an image.
+
+    The samples are the trajectory's times (every second). Once the head is
+    past the S-curve a handle's speed oscillates with the passage of the
+    benches over the joints, about 1.65 s per bench, faster than one sample
+    per second resolves: the lines between the dots are not the motion.
+    """
+    fig, (left, right) = plt.subplots(1, 2, figsize=(13, 4.8))
+    n_handles = motion.speed.shape[0]
+    for k in handles:
+        left.plot(
+            motion.times, motion.speed[k], ".-", lw=0.5, ms=3, label=_plain_label(k, n_handles)
+        )
+    left.set_xlabel("t (s)")
+    left.set_ylabel("speed (m/s)")
+    left.set_title("Handles of the contest's table (samples every second)")
+    left.legend(fontsize=7)
+    image = right.imshow(
+        motion.speed,
+        aspect="auto",
+        origin="lower",
+        extent=(motion.times[0], motion.times[-1], -0.5, motion.speed.shape[0] - 0.5),
+        cmap="viridis",
+    )
+    right.set_xlabel("t (s)")
+    right.set_ylabel("handle (0 = head's front handle)")
+    right.set_title("Every handle")
+    fig.colorbar(image, ax=right, label="speed (m/s)")
+    fig.tight_layout()
+    return fig
+
+
+if __name__ == "__main__":
+    sys.exit(run(Q4Settings(), Path("results"), Progress("q4")) and 0)

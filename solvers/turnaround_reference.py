@@ -1,0 +1,399 @@
+"""Independent reference solver for the turnaround (Task 4), in plain numpy.
+
+A second implementation of the whole Task 4 model, used to check the CasADi
+one. It shares no code with ``formulation``: its own construction of the
+S-curve (with ``scipy.optimize.brentq``), its own point and tangent functions,
+its own handle-by-handle chain solver and its own speeds. From the Task 1
+reference solver (``solvers.reference``, plain numpy as well) it takes the
+spiral's arc length and points.
+
+The path
+--------
+In-spiral p(theta) = b theta (cos theta, sin theta), b = pitch / (2 pi), left
+along decreasing theta; out-spiral -p(theta), left along increasing theta. The
+path parameter u is the arc length behind the entry point P = p(theta_E):
+u >= 0 on the in-spiral, -L <= u <= 0 on the arcs (arc 1 first), u <= -L on the
+out-spiral. The spiral arc length from the centre is
+s(theta) = (b/2)(theta sqrt(1 + theta^2) + asinh theta), inverted here by
+Newton's method run to convergence.
+
+The S-curve, by a different route
+---------------------------------
+Unlike ``formulation.turnaround`` (closed form), the radii come from the
+tangency equation solved numerically. The direction of motion at P is
+T = -p'(theta_E) / |p'|, and on the out-spiral at the exit X = -P it is
+-p'(theta_E) / |p'| as well. Arc 1 turns clockwise, so its centre is
+C1 = P + r1 n1 with n1 the normal to the right of T; arc 2 turns
+counter-clockwise, C2 = X + r2 n2 with n2 the normal to the left of the exit
+direction. With r1 = k r2 the arcs touch externally when
+
+    F(r2) = |C1 - C2| - (1 + k) r2 = 0.
+
+F(0) = |P - X| > 0 and F(r2) < 0 for large r2 (the chord has a positive
+component along n1), so ``brentq`` brackets the root. The turning angles are
+read off the points with ``atan2``, in the arcs' senses.
+
+Nearest root behind a handle
+----------------------------
+u is an arc length, so f(w) = |p(w) - p(u)| is 1-Lipschitz in w, and f(w) <= w - u
+(chord <= arc). Hence no root lies in (u, u + d), and if f(lo) < d none lies in
+[lo, lo + d - f(lo)): stepping lo forward by the gap d - f(lo) (sphere tracing)
+never passes the first root. The tracing stops once Newton's method is safe:
+with c = f'(lo) > 0 and |f''| <= K = 2/d + kappa_max (kappa_max the largest
+curvature of the path beyond the entry), f' >= c/2 on [lo, lo + c/(2K)], and if
+the gap is <= c^2 / (4K) the first root lies there, is the only one, and Newton's
+method from lo converges to it. This holds across the joints as well: the
+tangent is continuous there, only the curvature jumps.
+
+Speeds
+------
+Every handle moves along the unit tangent towards smaller u; a bench is rigid,
+so the components of its two handles' velocities along it are equal:
+speed_{k+1} = speed_k (t_k . e_k) / (t_{k+1} . e_k), e_k = p_k - p_{k+1}.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from solvers import reference as spiral
+
+__all__ = [
+    "SCurve",
+    "chain",
+    "construct_s_curve",
+    "finite_difference_speeds",
+    "points",
+    "rigid_bench_speeds",
+    "spiral_angle",
+    "tangents",
+]
+
+_MAX_NEWTON = 100
+_MAX_TRACE = 10_000
+_ROOT_TOL = 1e-12  # m, accepted |f - d| at a handle
+_NEWTON_STEP_TOL = 1e-12  # m: a Newton step this small ends the iteration (quadratic rate)
+
+
+def _positive(name: str, value: float) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite real number > 0, got {value!r}") from None
+    if not math.isfinite(x) or x <= 0.0:
+        raise ValueError(f"{name} must be a finite real number > 0, got {value!r}")
+    return x
+
+
+@dataclass(frozen=True)
+class SCurve:
+    """The in-spiral, the two arcs and the out-spiral, as numbers.
+
+    Angles of an arc are polar angles seen from its centre; ``turn1 < 0``
+    (clockwise) and ``turn2 > 0``.
+    """
+
+    pitch: float
+    theta_entry: float
+    s_entry: float
+    entry: tuple[float, float]
+    exit: tuple[float, float]
+    tangent_point: tuple[float, float]
+    centre1: tuple[float, float]
+    centre2: tuple[float, float]
+    r1: float
+    r2: float
+    start1: float
+    start2: float
+    turn1: float
+    turn2: float
+
+    @property
+    def b(self) -> float:
+        """Radial growth of the spirals per radian (m)."""
+        return self.pitch / (2 * math.pi)
+
+    @property
+    def length1(self) -> float:
+        return self.r1 * abs(self.turn1)
+
+    @property
+    def length(self) -> float:
+        return self.length1 + self.r2 * abs(self.turn2)
+
+    @property
+    def max_curvature(self) -> float:
+        """Largest curvature of the path where handles go (theta >= theta_entry)."""
+        t = self.theta_entry
+        spiral = (2 + t * t) / (self.b * (1 + t * t) ** 1.5)  # decreasing in theta
+        return max(1 / self.r1, 1 / self.r2, spiral)
+
+
+def _spiral_tangent(b: float, theta):
+    c, s = np.cos(theta), np.sin(theta)
+    return b * (c - theta * s), b * (s + theta * c)
+
+
+def spiral_angle(pitch: float, s: np.ndarray) -> np.ndarray:
+    """Polar angle with spiral arc length ``s`` (> 0) from the centre, to rounding.
+
+    Newton's method from sqrt(2 s / b), which over-estimates the root
+    (s(theta) >= b theta^2 / 2); s is increasing and convex, so the iterates
+    decrease monotonically and stop when they no longer do.
+    """
+    s = np.asarray(s, float)
+    b = pitch / (2 * math.pi)
+    theta = np.sqrt(2 * s / b)
+    for _ in range(_MAX_NEWTON):
+        step = (spiral.arc_length(pitch, theta) - s) / (b * np.sqrt(1 + theta * theta))
+        theta = theta - step
+        if np.all(np.abs(step) <= 1e-15 * theta):
+            return theta - (spiral.arc_length(pitch, theta) - s) / (b * np.sqrt(1 + theta * theta))
+    raise RuntimeError("spiral arc length inversion did not converge")
+
+
+def construct_s_curve(
+    pitch: float, radius: float, ratio: float, entry_theta: float | None = None
+) -> SCurve:
+    """Solve the tangency conditions of the S-curve numerically (module docstring).
+
+    Parameters
+    ----------
+    pitch, radius, ratio
+        Spiral pitch (m), disc radius (m), r1 / r2; each finite and > 0.
+    entry_theta
+        Polar angle of the entry on the in-spiral, in (0, radius / b];
+        default radius / b (the entry on the disc boundary).
+    """
+    pitch = _positive("pitch", pitch)
+    b = pitch / (2 * math.pi)
+    radius = _positive("radius", radius)
+    k = _positive("ratio", ratio)
+    theta = radius / b if entry_theta is None else _positive("entry_theta", entry_theta)
+    if b * theta > radius * (1 + 1e-12):
+        raise ValueError(f"entry_theta must be in (0, {radius / b}] rad (inside the disc)")
+    r = b * theta
+    entry = np.array([r * math.cos(theta), r * math.sin(theta)])
+    exit_ = -entry
+    tx, ty = _spiral_tangent(b, theta)
+    move_in = -np.array([tx, ty]) / math.hypot(tx, ty)
+    move_out = -np.array([tx, ty]) / math.hypot(tx, ty)  # d(-p)/dtheta at the exit
+    n1 = np.array([move_in[1], -move_in[0]])  # right of the motion: clockwise arc
+    n2 = np.array([-move_out[1], move_out[0]])  # left of the motion: counter-clockwise arc
+
+    def mismatch(r2: float) -> float:
+        return float(np.linalg.norm(entry + k * r2 * n1 - exit_ - r2 * n2) - (1 + k) * r2)
+
+    hi = radius
+    while mismatch(hi) >= 0:
+        hi *= 2
+        if hi > 1e12 * radius:
+            raise ValueError("no S-curve: the tangency equation has no root")
+    r2 = brentq(mismatch, 0.0, hi, xtol=1e-300, rtol=1e-15, maxiter=500)
+    c1, c2 = entry + k * r2 * n1, exit_ + r2 * n2
+    joint = c1 + k * r2 * (c2 - c1) / np.linalg.norm(c2 - c1)
+
+    def angle(v: np.ndarray) -> float:
+        return math.atan2(v[1], v[0])
+
+    start1, end1 = angle(entry - c1), angle(joint - c1)
+    start2, end2 = angle(joint - c2), angle(exit_ - c2)
+    return SCurve(
+        pitch=pitch,
+        theta_entry=theta,
+        s_entry=float(spiral.arc_length(pitch, theta)),
+        entry=(float(entry[0]), float(entry[1])),
+        exit=(float(exit_[0]), float(exit_[1])),
+        tangent_point=(float(joint[0]), float(joint[1])),
+        centre1=(float(c1[0]), float(c1[1])),
+        centre2=(float(c2[0]), float(c2[1])),
+        r1=k * r2,
+        r2=r2,
+        start1=start1,
+        start2=start2,
+        turn1=-((start1 - end1) % (2 * math.pi)),
+        turn2=(end2 - start2) % (2 * math.pi),
+    )
+
+
+def _pieces(curve: SCurve, u: np.ndarray):
+    """Masks of the four pieces: in-spiral, arc 1, arc 2, out-spiral."""
+    inward = u >= 0
+    outward = u < -curve.length
+    first = ~inward & (u >= -curve.length1)
+    second = ~inward & ~outward & ~first
+    return inward, first, second, outward
+
+
+def _arc_angle(curve: SCurve, u: np.ndarray, which: int) -> np.ndarray:
+    if which == 1:
+        return curve.start1 + (-u / curve.r1) * np.sign(curve.turn1)
+    return curve.start2 + ((-u - curve.length1) / curve.r2) * np.sign(curve.turn2)
+
+
+def _sample(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Points (x, y) and unit tangents dp/du (tx, ty) at ``u`` (any shape).
+
+    The tangent points towards the tail, against the motion. On both spirals
+    theta grows with the distance from the S-curve; on the out-spiral the point
+    is -p(theta) and theta falls as u grows, so there too dp/du = p' / |p'|.
+    """
+    u = np.asarray(u, float)
+    x, y, tx, ty = (np.empty(u.shape) for _ in range(4))
+    inward, first, second, outward = _pieces(curve, u)
+    for mask, sign, s in (
+        (inward, 1.0, curve.s_entry + u[inward]),
+        (outward, -1.0, curve.s_entry - u[outward] - curve.length),
+    ):
+        theta = spiral_angle(curve.pitch, s)
+        px, py = spiral.spiral_points(curve.pitch, theta)
+        x[mask], y[mask] = sign * px, sign * py
+        ax, ay = _spiral_tangent(curve.b, theta)
+        norm = np.hypot(ax, ay)
+        tx[mask], ty[mask] = ax / norm, ay / norm
+    for mask, which, centre, r, turn in (
+        (first, 1, curve.centre1, curve.r1, curve.turn1),
+        (second, 2, curve.centre2, curve.r2, curve.turn2),
+    ):
+        phi = _arc_angle(curve, u[mask], which)
+        x[mask] = centre[0] + r * np.cos(phi)
+        y[mask] = centre[1] + r * np.sin(phi)
+        sense = -np.sign(turn)  # u runs against the arc's sense of travel
+        tx[mask], ty[mask] = -sense * np.sin(phi), sense * np.cos(phi)
+    return x, y, tx, ty
+
+
+def points(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points (x, y) of the path at parameters ``u`` (any shape)."""
+    x, y, _, _ = _sample(curve, u)
+    return x, y
+
+
+def tangents(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangents dp/du at ``u`` (pointing towards the tail, away from the motion)."""
+    _, _, tx, ty = _sample(curve, u)
+    return tx, ty
+
+
+def _distance_and_slope(curve: SCurve, w: np.ndarray, px: np.ndarray, py: np.ndarray):
+    """f(w) = |p(w) - p_front| and df/dw."""
+    qx, qy, tx, ty = _sample(curve, w)
+    dx, dy = qx - px, qy - py
+    f = np.hypot(dx, dy)
+    return f, (dx * tx + dy * ty) / f
+
+
+def _next_handle(curve: SCurve, u: np.ndarray, d: float) -> np.ndarray:
+    """Smallest w > u with |p(w) - p(u)| = d, for every entry of ``u``."""
+    px, py = points(curve, u)
+    bound = 2 / d + curve.max_curvature
+    lo = u + d
+    for _ in range(_MAX_TRACE):
+        f, slope = _distance_and_slope(curve, lo, px, py)
+        gap = np.maximum(d - f, 0.0)
+        safe = (slope > 0) & (gap <= 0.5 * d) & (gap <= slope * slope / (4 * bound))
+        if np.all(safe):
+            break
+        lo = np.where(safe, lo, lo + gap)
+    else:
+        raise RuntimeError("sphere tracing did not reach the nearest root")
+    w = lo
+    for _ in range(_MAX_NEWTON):
+        f, slope = _distance_and_slope(curve, w, px, py)
+        step = (d - f) / slope
+        w = w + step
+        if np.all(np.abs(step) <= _NEWTON_STEP_TOL):
+            break
+    f, _ = _distance_and_slope(curve, w, px, py)
+    if not (np.all(np.abs(f - d) <= _ROOT_TOL) and np.all(w >= lo)):
+        raise RuntimeError("Newton's method did not converge to the nearest root")
+    return w
+
+
+def chain(
+    curve: SCurve, link_lengths: np.ndarray, times: np.ndarray, head_speed: float
+) -> np.ndarray:
+    """Path parameters of all handles, handle by handle, vectorised over time.
+
+    Parameters
+    ----------
+    curve
+        The path.
+    link_lengths
+        Distance between handles k and k + 1 (m), each > 0.
+    times
+        Times (s); the head is at u = -head_speed * t (at the entry at t = 0).
+    head_speed
+        Speed of the head along the path (m/s), > 0.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_links + 1, n_times)
+    """
+    d = np.asarray(link_lengths, float)
+    if d.ndim != 1 or d.size == 0 or not np.all(np.isfinite(d) & (d > 0)):
+        raise ValueError("link_lengths must be a non-empty 1-D array of finite values > 0")
+    t = np.asarray(times, float)
+    if t.ndim != 1 or not np.all(np.isfinite(t)):
+        raise ValueError("times must be a 1-D array of finite values")
+    u = np.empty((d.size + 1, t.size))
+    u[0] = -_positive("head_speed", head_speed) * t
+    for k in range(d.size):
+        u[k + 1] = _next_handle(curve, u[k], float(d[k]))
+    return u
+
+
+def rigid_bench_speeds(curve: SCurve, u: np.ndarray, head_speed: float) -> np.ndarray:
+    """Handle speeds from the rigid-bench rule, shape of ``u`` (handles first)."""
+    return np.abs(_rigid_bench_rates(curve, u, head_speed))
+
+
+def _rigid_bench_rates(curve: SCurve, u: np.ndarray, head_speed: float) -> np.ndarray:
+    """-du/dt of every handle (> 0: moving the head's way) by the rigid-bench rule."""
+    u = np.asarray(u, float)
+    x, y = points(curve, u)
+    tx, ty = tangents(curve, u)
+    ex, ey = x[:-1] - x[1:], y[:-1] - y[1:]
+    ratio = (tx[:-1] * ex + ty[:-1] * ey) / (tx[1:] * ex + ty[1:] * ey)
+    rate = np.empty(u.shape)
+    rate[0] = _positive("head_speed", head_speed)
+    rate[1:] = rate[0] * np.cumprod(ratio, axis=0)
+    return rate
+
+
+def motion(curve: SCurve, link_lengths: np.ndarray, head_speed: float):
+    """``motion(times) -> (x, y, vx, vy)`` of all handles, for the exact certificate.
+
+    The velocity of a handle is its rate times the unit tangent, against the
+    tangent's direction (the tangent points towards the tail).
+    """
+    links = np.asarray(link_lengths, float)
+
+    def positions_and_velocities(times: np.ndarray):
+        u = chain(curve, links, np.asarray(times, float), head_speed)
+        x, y = points(curve, u)
+        tx, ty = tangents(curve, u)
+        rate = _rigid_bench_rates(curve, u, head_speed)
+        return x, y, -rate * tx, -rate * ty
+
+    return positions_and_velocities
+
+
+def finite_difference_speeds(
+    curve: SCurve,
+    link_lengths: np.ndarray,
+    times: np.ndarray,
+    head_speed: float,
+    h: float = 1e-4,
+) -> np.ndarray:
+    """Speeds |p(t + h) - p(t - h)| / (2 h) of every handle (central differences)."""
+    h = _positive("h", h)
+    t = np.asarray(times, float)
+    u = chain(curve, link_lengths, np.concatenate([t - h, t + h]), head_speed)
+    x, y = points(curve, u)
+    m = t.size
+    return np.hypot(x[:, m:] - x[:, :m], y[:, m:] - y[:, :m]) / (2 * h)
