@@ -190,6 +190,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="speed of the head's front handle in m/s (default 1)",
     )
     _add_common(q4)
+    everything = tasks.add_parser(
+        "all",
+        help="every task with the contest's values, and summary.md",
+        description=(
+            "Runs Tasks 1-5 with the contest's values into --out and writes summary.md "
+            "(the answers, the 7-handle tables, links to every file and figure)."
+        ),
+    )
+    _add_common(everything)
     return parser
 
 
@@ -198,6 +207,7 @@ TASKS: dict[str, tuple[str, str]] = {
     "q2": ("experiments.q2_termination", "TerminationSettings"),
     "q3": ("experiments.q3_min_pitch", "MinPitchSettings"),
     "q4": ("experiments.q4_turnaround", "Q4Settings"),
+    "all": ("experiments.run_all", "AllSettings"),
 }
 """Sub-command -> (module with ``run(settings, out, progress)``, its settings class)."""
 

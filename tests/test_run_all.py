@@ -1,0 +1,27 @@
+"""The summary of ``bench-dragon all``: answers and links from the tasks' own outputs."""
+
+from __future__ import annotations
+
+from experiments.run_all import TASKS, available_tasks, summary_markdown
+
+
+def test_summary_lists_answers_tables_and_files(tmp_path):
+    (tmp_path / "q2_table.md").write_text("| | 412.473838 s |\n| :--- | ---: |\n", encoding="utf-8")
+    (tmp_path / "q2_contact.png").write_bytes(b"png")
+    (tmp_path / "result2.xlsx").write_bytes(b"xlsx")
+    summaries = {
+        "q2": {"termination_time": 412.4738376828, "contact": {"benches": [0, 8]}},
+        "q3": {"min_pitch": 0.450337393},
+    }
+    text = summary_markdown(summaries, tmp_path)
+    assert "| 2 | termination at t = 412.473838 s (benches 0 and 8 touch) |" in text
+    assert "| 3 | smallest pitch 0.450337 m |" in text
+    assert "| | 412.473838 s |" in text  # the task's own table, copied
+    assert "[result2.xlsx](result2.xlsx)" in text and "![q2_contact.png](q2_contact.png)" in text
+    assert "Task 1" not in text  # no q1 summary given: no section
+
+
+def test_every_task_script_is_found():
+    names = [name for name, *_ in available_tasks()]
+    assert names == [name for name, *_ in TASKS][: len(names)]
+    assert names[:4] == ["q1", "q2", "q3", "q4"]
