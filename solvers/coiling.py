@@ -19,11 +19,19 @@ from solvers.path_eval import PathEvaluator
 from solvers.trajectory import Trajectory, TrajectorySolver
 
 
-def _finite(name: str, value: float, low: float, unit: str) -> float:
+MAX_PITCH = 100.0
+"""Largest pitch (m) accepted: beyond it the dragon is a few turns of a huge spiral and
+arc lengths lose the precision the 1e-9 m checks need (and 1e300 overflows)."""
+MAX_START_TURN = 10_000.0
+"""Largest start turn accepted, for the same reason."""
+
+
+def _finite(name: str, value: float, low: float, unit: str, high: float = math.inf) -> float:
+    allowed = f"> {low}" if high == math.inf else f"in ({low}, {high}]"
     if not isinstance(value, (int, float, np.floating)) or isinstance(value, bool):
-        raise ValueError(f"{name} must be a number > {low} {unit}, got {value!r}")
-    if not (math.isfinite(value) and value > low):
-        raise ValueError(f"{name} must be a finite number > {low} {unit}, got {value!r}")
+        raise ValueError(f"{name} must be a number {allowed} {unit}, got {value!r}")
+    if not (math.isfinite(value) and low < value <= high):
+        raise ValueError(f"{name} must be a finite number {allowed} {unit}, got {value!r}")
     return float(value)
 
 
@@ -72,8 +80,8 @@ def coiling_trajectory(
     ValueError
         For a bad parameter; the message names it and its allowed range.
     """
-    pitch = _finite("pitch", pitch, 0, "m")
-    start_turn = _finite("start_turn", start_turn, 0, "turns")
+    pitch = _finite("pitch", pitch, 0, "m", MAX_PITCH)
+    start_turn = _finite("start_turn", start_turn, 0, "turns", MAX_START_TURN)
     head_speed = _finite("head_speed", head_speed, 0, "m/s")
     times = np.asarray(times, float).ravel()
     if times.size == 0 or not np.all(np.isfinite(times)):

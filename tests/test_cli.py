@@ -108,3 +108,80 @@ def test_help_explains_options_with_units(capsys):
     text = capsys.readouterr().out
     for option, unit in [("--pitch", "m"), ("--head-speed", "m/s"), ("--t-end", "s")]:
         assert option in text and unit in text
+
+
+BAD_VALUES = [
+    ("q2", "--pitch", "-1", "pitch"),
+    ("q2", "--pitch", "1e300", "pitch"),
+    ("q2", "--head-speed", "nan", "--head-speed"),
+    ("q2", "--start-turn", "0", "start_turn"),
+    ("q3", "--radius", "-4.5", "radius"),
+    ("q3", "--radius", "1e9", "radius"),
+    ("q3", "--sweep-step", "0", "sweep_step"),
+    ("q3", "--sweep-from", "0.7", "sweep_to"),
+    ("q3", "--head-speed", "zero", "--head-speed"),
+    ("q4", "--ratio", "0", "ratio"),
+    ("q4", "--ratio", "-2", "ratio"),
+    ("q4", "--radius", "0.5", "radius"),
+    ("q4", "--pitch", "0.2", "pitch"),
+    ("q4", "--pitch", "inf", "--pitch"),
+    ("q4", "--head-speed", "-1", "head_speed"),
+]
+
+
+@pytest.mark.parametrize(("task", "option", "value", "needle"), BAD_VALUES)
+def test_every_task_refuses_bad_values(tmp_path, task, option, value, needle):
+    """A one-line message naming the option, exit status 2, no traceback, no file."""
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [sys.executable, "-m", "experiments.cli", task, "--out", str(out), option, value],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 2, done.stderr
+    message = done.stderr.strip().splitlines()[-1]  # after the progress lines or the usage
+    assert needle in message
+    assert "Traceback" not in done.stderr
+    assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize("task", ["q1", "q2", "q3", "q4", "all"])
+def test_output_path_that_is_a_file(tmp_path, task):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    done = subprocess.run(
+        [sys.executable, "-m", "experiments.cli", task, "--out", str(blocker / "out")],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2
+    assert "does not exist" in done.stderr or "not a directory" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+@pytest.mark.parametrize("delay", [0.8, 2.5, 4.0])
+def test_interrupt_leaves_no_half_written_file(tmp_path, delay):
+    """Ctrl-C at some moment of a run: exit 130, no temporary file, every file complete."""
+    import signal
+    import time
+
+    out = tmp_path / "out"
+    run = subprocess.Popen(
+        [sys.executable, "-m", "experiments.cli", "q2", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(delay)
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=120)
+    assert run.returncode in (0, 130), err  # 0: it finished before the signal
+    assert "Traceback" not in err
+    names = [p.name for p in out.iterdir()] if out.exists() else []
+    assert not [n for n in names if n.endswith(".tmp")]
+    for name in names:
+        if name.endswith(".json"):
+            json.loads((out / name).read_text(encoding="utf-8"))
+        if name.endswith(".xlsx"):
+            openpyxl.load_workbook(out / name, read_only=True).close()
