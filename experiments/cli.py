@@ -199,6 +199,21 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     _add_common(everything)
+    animate = tasks.add_parser(
+        "animate",
+        help="an animation (GIF; MP4 too if ffmpeg is installed) of q1, q2 or q4",
+        description=(
+            "Animates the coiling-in up to the termination moment (q1), its last minute "
+            "(q2) or the turnaround from -100 s to 100 s (q4), the head marked, the time "
+            "shown. Writes q1_coiling.gif, q2_termination.gif or q4_turnaround.gif."
+        ),
+    )
+    animate.add_argument("which", choices=["q1", "q2", "q4"], help="which motion to animate")
+    animate.add_argument(
+        "--frames", type=int, default=80, help="number of frames, 2..2000 (default 80)"
+    )
+    animate.add_argument("--fps", type=int, default=12, help="frames per second (default 12)")
+    _add_common(animate)
     return parser
 
 
@@ -208,6 +223,7 @@ TASKS: dict[str, tuple[str, str]] = {
     "q3": ("experiments.q3_min_pitch", "MinPitchSettings"),
     "q4": ("experiments.q4_turnaround", "Q4Settings"),
     "all": ("experiments.run_all", "AllSettings"),
+    "animate": ("experiments.animate", "AnimationSettings"),
 }
 """Sub-command -> (module with ``run(settings, out, progress)``, its settings class)."""
 

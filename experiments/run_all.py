@@ -1,4 +1,4 @@
-"""All five tasks in one run, and ``summary.md``: the answers, the tables, links to every file.
+"""All five tasks in one run, a short animation, and ``summary.md`` with every answer and file.
 
 Each task runs with its default (contest) settings and writes into the same
 directory; the summary is written last, from the tasks' own JSON summaries and
@@ -53,6 +53,10 @@ def run(settings: AllSettings, out: Path, progress: Progress | None = None) -> d
         summaries[name] = module.run(settings_class(), out, task_progress)
         if progress is not None:
             progress.seconds[name] = sum(task_progress.seconds.values())
+    from experiments import animate
+
+    movie = Progress("animate", stream=progress.stream if progress else None)
+    summaries["animation"] = animate.run(animate.AnimationSettings("q4", frames=40), out, movie)
     atomic_write_text(out / "summary.md", summary_markdown(summaries, out))
     return summaries
 
@@ -75,6 +79,9 @@ def summary_markdown(summaries: dict, out: Path) -> str:
         )
         lines += [", ".join(f"[{f}]({f})" for f in files), ""]
         lines += [f"![{f}]({f})" for f in files if f.endswith(".png")] + [""]
+    if "animation" in summaries:
+        files = summaries["animation"]["files"]
+        lines += ["## Animation", "", *(f"![{f}]({f})" for f in files), ""]
     return "\n".join(lines)
 
 

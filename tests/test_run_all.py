@@ -25,3 +25,18 @@ def test_every_task_script_is_found():
     names = [name for name, *_ in available_tasks()]
     assert names == [name for name, *_ in TASKS][: len(names)]
     assert names[:4] == ["q1", "q2", "q3", "q4"]
+
+
+def test_animation_is_a_gif_and_bad_settings_are_refused(tmp_path):
+    import pytest
+
+    from experiments.animate import AnimationSettings, run
+
+    summary = run(AnimationSettings("q4", frames=3, fps=5), tmp_path)
+    assert summary["files"][0] == "q4_turnaround.gif"
+    assert (tmp_path / "q4_turnaround.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+    assert summary["from_s"] == -100.0 and summary["to_s"] == 100.0
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+    for bad in (AnimationSettings("q3"), AnimationSettings(frames=1), AnimationSettings(fps=0)):
+        with pytest.raises(ValueError):
+            run(bad, tmp_path)
