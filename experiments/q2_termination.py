@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.atomic import atomic_write_json
-from experiments.figures import contact_figure, gap_history_figure, save_figure
+from experiments.figures import contact_figure, gap_history_figure, plt, save_figure
 from experiments.progress import Progress
 from experiments.tables import CONTEST_TABLE_HANDLES, write_table
 from experiments.xlsx import template_path, write_snapshot_workbook
@@ -61,7 +61,7 @@ def run(settings: TerminationSettings, out: Path, progress: Progress | None = No
         )
         for suffix in (".md", ".csv"):
             write_table(out / f"q2_table{suffix}", at.times, at.x, at.y, at.speed)
-    with progress.step("drawing q2_contact.png and q2_gap.png"):
+    with progress.step("drawing q2_contact.png, q2_gap.png and q2_pairs.png"):
         _figures(found, settings, dragon, out)
     summary = {
         "task": "q2",
@@ -133,6 +133,30 @@ def _figures(found: Termination, settings: TerminationSettings, dragon: Dragon, 
         after=(after, smallest_gaps(motion, dragon, after)),
     )
     save_figure(fig, out / "q2_gap.png")
+    save_figure(_pairs_figure(found, motion, dragon, latest), out / "q2_pairs.png")
+
+
+def _pairs_figure(found: Termination, motion, dragon: Dragon, latest: float):
+    """Exact gap of the contacting bench to its neighbours on the next turn, around the contact."""
+    first, partner = found.pair
+    times = np.arange(max(0.0, found.time - 16.0), min(latest, found.time + 8.0), 0.01)
+    x, y, _, _ = motion(times)
+    corners = rectangles.bench_corners(x, y, dragon)
+    fig, ax = plt.subplots(figsize=(9, 4.2))
+    for j in range(max(first + 2, partner - 2), min(dragon.n_benches, partner + 5)):
+        gap = rectangles.signed_distance(corners[first], corners[j]).distance
+        ax.plot(times, 1000 * gap, lw=1.0, label=f"benches {first} and {j}")
+    ax.axhline(0.0, color="black", lw=0.6)
+    ax.axvline(found.time, color="tab:red", ls="--", lw=0.8)
+    ax.set_ylim(-40, 60)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("exact gap (mm)")
+    ax.set_title(
+        f"Bench {first} against the benches of the next turn; first contact {found.time:.4f} s"
+    )
+    ax.legend(fontsize=7, ncol=3, loc="upper right")
+    fig.tight_layout()
+    return fig
 
 
 def smallest_gaps(motion, dragon: Dragon, times: np.ndarray, exact_below: float = 0.01):

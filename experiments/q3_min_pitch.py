@@ -19,11 +19,13 @@ import numpy as np
 from experiments.atomic import atomic_write_json
 from experiments.figures import contact_figure, plt, save_figure
 from experiments.progress import Progress
+from experiments.q2_termination import smallest_gaps
 from formulation.dragon import Dragon
 from formulation.paths import ArchimedeanSpiral
 from solvers import rectangles
+from solvers.certificate import spiral_motion
 from solvers.coiling import coiling_trajectory
-from solvers.min_pitch import Approach, MinPitch, min_pitch
+from solvers.min_pitch import Approach, MinPitch, approach_end, min_pitch
 from solvers.path_eval import PathEvaluator
 
 
@@ -88,9 +90,10 @@ def run(settings: MinPitchSettings, out: Path, progress: Progress | None = None)
             report=lambda approach: progress.tick("." if approach.feasible else "x"),
             bisect=settings.bisect,
         )
-    with progress.step("drawing q3_pitch_sweep.png and q3_contact.png"):
+    with progress.step("drawing q3_pitch_sweep.png, q3_contact.png and q3_approach.png"):
         save_figure(_sweep_figure(found), out / "q3_pitch_sweep.png")
         save_figure(_contact_figure(found, settings, dragon), out / "q3_contact.png")
+        save_figure(_approach_figure(found, settings, dragon), out / "q3_approach.png")
     contact = found.contact
     summary = {
         "task": "q3",
@@ -195,6 +198,35 @@ def _contact_figure(found: MinPitch, settings: MinPitchSettings, dragon: Dragon)
     )
     disc = np.linspace(0, 2 * np.pi, 400)
     fig.axes[0].plot(settings.radius * np.cos(disc), settings.radius * np.sin(disc), "k:", lw=1)
+    return fig
+
+
+def _approach_figure(found: MinPitch, settings: MinPitchSettings, dragon: Dragon) -> plt.Figure:
+    """Smallest gap over all pairs against the head's radius, the last 20 s of the approach."""
+    end = approach_end(found.pitch, settings.radius, settings.start_turn, settings.head_speed)
+    times = np.arange(max(0.0, end - 20.0 / settings.head_speed), end, 0.01 / settings.head_speed)
+    times = np.append(times, end)
+    theta0 = 2 * math.pi * settings.start_turn
+    motion = spiral_motion(found.pitch, settings.head_speed, theta0, dragon)
+    gaps = smallest_gaps(motion, dragon, times)
+    x, y, _, _ = motion(times)
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    ax.plot(np.hypot(x[0], y[0]), 1000 * gaps, color="tab:blue", lw=1.0)
+    ax.axhline(0.0, color="black", lw=0.6)
+    ax.axvline(settings.radius, color="black", ls=":", lw=0.8)
+    ax.axvline(found.head_radius, color="tab:red", ls="--", lw=0.8)
+    ax.annotate(
+        "grazing contact",
+        (found.head_radius, 0),
+        textcoords="offset points",
+        xytext=(5, 40),
+        fontsize=8,
+    )
+    ax.invert_xaxis()
+    ax.set_xlabel("head's distance from the centre (m); the head moves to the right")
+    ax.set_ylabel("smallest gap (mm)")
+    ax.set_title(f"The approach at the smallest pitch {found.pitch:.6f} m")
+    fig.tight_layout()
     return fig
 
 

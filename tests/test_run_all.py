@@ -40,3 +40,17 @@ def test_animation_is_a_gif_and_bad_settings_are_refused(tmp_path):
     for bad in (AnimationSettings("q3"), AnimationSettings(frames=1), AnimationSettings(fps=0)):
         with pytest.raises(ValueError):
             run(bad, tmp_path)
+
+
+def test_every_figure_in_the_docs_is_written_by_an_experiment_script():
+    """No hand-drawn figure: each one the docs show is named by a script that saves it."""
+    from pathlib import Path
+
+    from experiments.docs_figures import figures_shown
+
+    scripts = " ".join(p.read_text("utf-8") for p in Path("experiments").glob("*.py"))
+    shown = figures_shown()
+    assert {"q1_dragon.png", "q2_gap.png", "q3_pitch_sweep.png"} <= shown
+    for name in shown:
+        stem = name.removesuffix(".png")
+        assert f'"{name}"' in scripts or f"{stem}" in scripts, name

@@ -1,0 +1,60 @@
+"""Refresh the figures of the docs from the experiment scripts' outputs.
+
+``python -m experiments.docs_figures [--results DIR]`` copies every figure that
+``docs/`` shows from a results directory written by ``bench-dragon all`` (run
+it first), so no figure in the docs is drawn by hand. A figure the docs show
+that no script wrote is an error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import shutil
+import sys
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+IMAGE = re.compile(r"!\[[^\]]*\]\(figures/([^)]+)\)")
+
+
+def figures_shown(docs: Path = DOCS) -> set[str]:
+    """File names of the figures the Markdown pages of ``docs`` show."""
+    return {m for page in docs.glob("*.md") for m in IMAGE.findall(page.read_text("utf-8"))}
+
+
+def refresh(results: Path, docs: Path = DOCS) -> list[str]:
+    """Copy the shown figures from ``results`` into ``docs/figures``; return their names.
+
+    Raises
+    ------
+    FileNotFoundError
+        If a figure the docs show is not in ``results``.
+    """
+    missing = sorted(name for name in figures_shown(docs) if not (results / name).is_file())
+    if missing:
+        raise FileNotFoundError(
+            f"results must hold every figure the docs show; {results} lacks {', '.join(missing)} "
+            "(run `bench-dragon all --out` into it first)"
+        )
+    names = sorted(figures_shown(docs))
+    for name in names:
+        shutil.copyfile(results / name, docs / "figures" / name)
+    return names
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m experiments.docs_figures", description=__doc__)
+    parser.add_argument("--results", type=Path, default=Path("results"), help="default: results")
+    args = parser.parse_args(argv)
+    try:
+        names = refresh(args.results)
+    except FileNotFoundError as error:
+        print(f"docs_figures: error: {error}", file=sys.stderr)
+        return 2
+    print(f"copied {len(names)} figures into {DOCS / 'figures'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
