@@ -56,22 +56,20 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress display")
 
 
+def _option(parser: argparse.ArgumentParser, flag: str, unit: str, default: float, what: str):
+    """A numeric option whose help gives its meaning, unit and default."""
+    unit_text = f" in {unit}" if unit != "1" else ""
+    parser.add_argument(
+        flag, type=_number(unit), default=default, help=f"{what}{unit_text} (default {default:g})"
+    )
+
+
 def _add_coiling_options(parser: argparse.ArgumentParser, pitch: bool = True) -> None:
     if pitch:
-        parser.add_argument(
-            "--pitch", type=_number("m"), default=0.55, help="spiral pitch in m (default 0.55)"
-        )
-    parser.add_argument(
-        "--head-speed",
-        type=_number("m/s"),
-        default=1.0,
-        help="speed of the head's front handle in m/s (default 1)",
-    )
-    parser.add_argument(
-        "--start-turn",
-        type=_number("turns"),
-        default=16.0,
-        help="turn of the spiral on which the head starts, on the +x axis (default 16)",
+        _option(parser, "--pitch", "m", 0.55, "spiral pitch")
+    _option(parser, "--head-speed", "m/s", 1.0, "speed of the head's front handle")
+    _option(
+        parser, "--start-turn", "turns", 16.0, "turn of the spiral on which the head starts, on +x"
     )
 
 
@@ -109,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
             "coiling in, found by a termination NLP (maximise t subject to the chain and "
             "a signed-distance non-overlap constraint) and certified by an exact rectangle "
             "test over the whole motion. Writes result2.xlsx, q2_table.md/.csv, q2.json, "
-            "q2_contact.png and q2_gap.png."
+            "q2_contact.png, q2_gap.png and q2_pairs.png."
         ),
     )
     _add_coiling_options(q2)
@@ -123,34 +121,14 @@ def build_parser() -> argparse.ArgumentParser:
             "Sweeps the pitch (each certified by an exact rectangle test), solves a grazing "
             "NLP with the pitch as a variable, and confirms it by certificates at the answer "
             "+- 1e-6 m (--bisect: also by an independent bisection). Writes q3.json, "
-            "q3_pitch_sweep.png and q3_contact.png."
+            "q3_pitch_sweep.png, q3_contact.png and q3_approach.png."
         ),
     )
-    q3.add_argument(
-        "--radius",
-        type=_number("m"),
-        default=4.5,
-        help="radius of the turnaround disc in m (default 4.5)",
-    )
+    _option(q3, "--radius", "m", 4.5, "radius of the turnaround disc")
     _add_coiling_options(q3, pitch=False)
-    q3.add_argument(
-        "--sweep-from",
-        type=_number("m"),
-        default=0.30,
-        help="smallest swept pitch in m (default 0.30)",
-    )
-    q3.add_argument(
-        "--sweep-to",
-        type=_number("m"),
-        default=0.60,
-        help="largest swept pitch in m (default 0.60)",
-    )
-    q3.add_argument(
-        "--sweep-step",
-        type=_number("m"),
-        default=0.01,
-        help="pitch step of the sweep in m (default 0.01)",
-    )
+    _option(q3, "--sweep-from", "m", 0.30, "smallest swept pitch")
+    _option(q3, "--sweep-to", "m", 0.60, "largest swept pitch")
+    _option(q3, "--sweep-step", "m", 0.01, "pitch step of the sweep")
     q3.add_argument(
         "--bisect",
         action="store_true",
@@ -168,27 +146,10 @@ def build_parser() -> argparse.ArgumentParser:
             "result4.xlsx, q4_table.md/.csv, q4.json, q4_path.png and q4_speeds.png."
         ),
     )
-    q4.add_argument(
-        "--pitch", type=_number("m"), default=1.7, help="pitch of the in-spiral in m (default 1.7)"
-    )
-    q4.add_argument(
-        "--radius",
-        type=_number("m"),
-        default=4.5,
-        help="radius of the turnaround disc in m (default 4.5)",
-    )
-    q4.add_argument(
-        "--ratio",
-        type=_number("1"),
-        default=2.0,
-        help="first arc's radius over the second's (default 2)",
-    )
-    q4.add_argument(
-        "--head-speed",
-        type=_number("m/s"),
-        default=1.0,
-        help="speed of the head's front handle in m/s (default 1)",
-    )
+    _option(q4, "--pitch", "m", 1.7, "pitch of the in-spiral")
+    _option(q4, "--radius", "m", 4.5, "radius of the turnaround disc")
+    _option(q4, "--ratio", "1", 2.0, "first arc's radius over the second's")
+    _option(q4, "--head-speed", "m/s", 1.0, "speed of the head's front handle")
     _add_common(q4)
     everything = tasks.add_parser(
         "all",
