@@ -291,7 +291,8 @@ def shortest_entry(
 
     The S-curve's length grows with the entry radius
     (``formulation.turnaround``), so entering further in shortens the
-    turnaround; the arcs shrink with it, and the smaller one must keep a radius
+    turnaround; the arcs shrink with it, and the smaller one (the second for a
+    ratio above 1, the first below) must keep a radius
     of at least half the longest link for the head's bench to fit as its chord
     (:func:`check_dragon_fits`). This returns the entry where that binds (plus
     ``FIT_MARGIN``), found by Brent's method on the entry radius.
@@ -307,7 +308,15 @@ def shortest_entry(
     b = contest.b
 
     def spare(entry_radius: float) -> float:
-        return s_curve(pitch, radius, ratio, entry_radius / b).arc2.radius - half_link
+        geometry = s_curve(pitch, radius, ratio, entry_radius / b)
+        return min(geometry.arc1.radius, geometry.arc2.radius) - half_link
+
+    if spare(b * contest.entry_theta) < 0:
+        raise ValueError(
+            f"ratio {ratio} leaves the smaller arc within {FIT_MARGIN:g} m of half the longest "
+            f"link ({half_link - FIT_MARGIN:.6f} m) already at the disc's boundary: there is "
+            "no room to enter further in; choose a ratio nearer 1"
+        )
 
     smallest = max(b * MIN_ENTRY_THETA, 1e-6)
     if spare(smallest) >= 0:

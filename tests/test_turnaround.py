@@ -370,3 +370,14 @@ def test_shortest_entry_binds_the_head_link_by_the_independent_construction():
     assert min(curve.r1, curve.r2) == pytest.approx(half_link + FIT_MARGIN, abs=1e-9)
     assert geometry.b * geometry.entry_theta < 4.5
     assert curve.length < ref.construct_s_curve(1.7, 4.5, 2.0).length
+
+
+@pytest.mark.parametrize("ratio", [0.5, 1.0])
+def test_shortest_entry_keeps_the_smaller_arc_wide_enough(ratio):
+    """Below ratio 1 the first arc is the smaller one; it is the one that binds."""
+    from solvers.turnaround import FIT_MARGIN, shortest_entry
+
+    geometry = shortest_entry(1.7, 4.5, ratio, DRAGON)
+    curve = ref.construct_s_curve(1.7, 4.5, ratio, geometry.entry_theta)
+    assert min(curve.r1, curve.r2) == pytest.approx(LINKS.max() / 2 + FIT_MARGIN, abs=1e-9)
+    assert curve.r1 == pytest.approx(ratio * curve.r2, rel=1e-12)
