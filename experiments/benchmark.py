@@ -101,6 +101,18 @@ CASES: list[tuple[str, Callable[[], object], float | None, float]] = [
     ),
     ("task4: build NLP + solve + speeds (224 x 201)", _task4_nlp, 1.0, 1),
     (
+        "task5: bench-dragon q5 end to end",
+        _command("experiments.cli", "q5", "--quiet", "--out"),
+        30.0,
+        0.6,
+    ),
+    (
+        "all: bench-dragon all end to end",
+        _command("experiments.cli", "all", "--quiet", "--out"),
+        300.0,
+        0.2,
+    ),
+    (
         "task4: bench-dragon q4 end to end (certificates, shortest curve)",
         _command("experiments.cli", "q4", "--quiet", "--out"),
         60.0,

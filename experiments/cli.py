@@ -73,6 +73,12 @@ def _add_coiling_options(parser: argparse.ArgumentParser, pitch: bool = True) ->
     )
 
 
+def _add_turnaround_options(parser: argparse.ArgumentParser) -> None:
+    _option(parser, "--pitch", "m", 1.7, "pitch of the in-spiral")
+    _option(parser, "--radius", "m", 4.5, "radius of the turnaround disc")
+    _option(parser, "--ratio", "1", 2.0, "first arc's radius over the second's")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``bench-dragon`` with all its sub-commands."""
     parser = argparse.ArgumentParser(
@@ -146,11 +152,23 @@ def build_parser() -> argparse.ArgumentParser:
             "result4.xlsx, q4_table.md/.csv, q4.json, q4_path.png and q4_speeds.png."
         ),
     )
-    _option(q4, "--pitch", "m", 1.7, "pitch of the in-spiral")
-    _option(q4, "--radius", "m", 4.5, "radius of the turnaround disc")
-    _option(q4, "--ratio", "1", 2.0, "first arc's radius over the second's")
+    _add_turnaround_options(q4)
     _option(q4, "--head-speed", "m/s", 1.0, "speed of the head's front handle")
     _add_common(q4)
+    q5 = tasks.add_parser(
+        "q5",
+        help="Task 5: the largest head speed that keeps every handle at or below the limit",
+        description=(
+            "Task 5: along the Task 4 path, the largest constant head speed (m/s) for which "
+            "no handle moves faster than --limit. The speeds scale with the head speed, so "
+            "it is the limit over the largest speed ratio, found by a scan and an NLP over "
+            "the head's position and cross-checked by an independent numpy search. Writes "
+            "q5.json and q5_speeds.png."
+        ),
+    )
+    _option(q5, "--limit", "m/s", 2.0, "largest allowed speed of any handle")
+    _add_turnaround_options(q5)
+    _add_common(q5)
     everything = tasks.add_parser(
         "all",
         help="every task with the contest's values, and summary.md",
@@ -183,6 +201,7 @@ TASKS: dict[str, tuple[str, str]] = {
     "q2": ("experiments.q2_termination", "TerminationSettings"),
     "q3": ("experiments.q3_min_pitch", "MinPitchSettings"),
     "q4": ("experiments.q4_turnaround", "Q4Settings"),
+    "q5": ("experiments.q5_speed_limit", "SpeedLimitSettings"),
     "all": ("experiments.run_all", "AllSettings"),
     "animate": ("experiments.animate", "AnimationSettings"),
 }

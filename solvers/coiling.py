@@ -18,7 +18,6 @@ from formulation.paths import ArchimedeanSpiral
 from solvers.path_eval import PathEvaluator
 from solvers.trajectory import Trajectory, TrajectorySolver
 
-
 MAX_PITCH = 100.0
 """Largest pitch (m) accepted: beyond it the dragon is a few turns of a huge spiral and
 arc lengths lose the precision the 1e-9 m checks need (and 1e300 overflows)."""

@@ -221,12 +221,15 @@ def min_pitch(
     dragon: Dragon = CONTEST_DRAGON,
     report: Callable[[Approach], None] | None = None,
     bisect: bool = False,
+    workers: int = WORKERS,
 ) -> MinPitch:
     """The smallest pitch of the feasible range that reaches the top of ``pitches``.
 
     The NLP's answer is always confirmed by certificates at +- ``PITCH_TOL``;
     with ``bisect`` it is also compared with an independent bisection of the
-    sweep's bracket by the certificate alone (~15 more certificates).
+    sweep's bracket by the certificate alone (~15 more certificates). With
+    ``workers`` > 1 the sweep runs in that many processes (a script that calls
+    this then needs the ``if __name__ == "__main__":`` guard); 1 runs in-process.
 
     Raises
     ------
@@ -240,7 +243,7 @@ def min_pitch(
     started = time.perf_counter()
     for pitch in (pitches[0], pitches[-1]):
         approach_end(float(pitch), radius, start_turn, head_speed)
-    results = sweep(pitches, radius, start_turn, head_speed, dragon, report)
+    results = sweep(pitches, radius, start_turn, head_speed, dragon, report, workers)
     first, islands = feasible_islands(results)
     clock["sweep"] = time.perf_counter() - started
 
@@ -262,6 +265,7 @@ def min_pitch(
         start_turn,
         head_speed,
         dragon,
+        workers=workers,
     )
     clock["certificates" + (" and bisection" if bisect else "")] = time.perf_counter() - started
     result = MinPitch(

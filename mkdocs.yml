@@ -1,0 +1,58 @@
+site_name: bench-dragon
+site_description: >-
+  The bench dragon of the modelling contest as CasADi/Ipopt NLPs, every number checked by an
+  independent numpy method.
+docs_dir: docs
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+  palette:
+    - scheme: default
+      toggle:
+        icon: material/weather-night
+        name: Dark mode
+    - scheme: slate
+      toggle:
+        icon: material/weather-sunny
+        name: Light mode
+
+markdown_extensions:
+  - tables
+  - admonition
+  - attr_list
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.details
+  - pymdownx.highlight
+  - pymdownx.inlinehilite
+  - pymdownx.superfences
+
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+
+nav:
+  - Home: index.md
+  - Chapters:
+      - 1. Coiling in: 01-coiling-in.md
+      - 2. When coiling must stop: 02-termination.md
+      - 3. The smallest pitch: 03-min-pitch.md
+      - 4. Turning around: 04-turnaround.md
+      - 5. The speed limit: 05-speed-limit.md
+  - Your own variant: your-own-variant.md
+  - How the formulation is built: architecture.md
+  - Where the background paper goes wrong: paper-errors.md
+
+# Broken links and anchors fail `mkdocs build --strict`; a page missing from the nav does not
+# (it is still built), so a new chapter can land before its nav entry.
+validation:
+  omitted_files: info
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
