@@ -16,7 +16,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import fields
 from pathlib import Path
 
+import numpy as np
+
 from experiments.progress import Progress
+from solvers.initial_guess import HeadScheduleError
 
 EXIT_USAGE = 2
 EXIT_FAILURE = 1
@@ -126,7 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
             "turnaround disc with no two benches touching at any moment of the approach. "
             "Sweeps the pitch (each certified by an exact rectangle test), solves a grazing "
             "NLP with the pitch as a variable, and confirms it by certificates at the answer "
-            "+- 1e-6 m (--bisect: also by an independent bisection). Writes q3.json, "
+            "+- 1e-6 m and by an independent bisection (--no-bisect skips it). Writes q3.json, "
             "q3_pitch_sweep.png, q3_contact.png and q3_approach.png."
         ),
     )
@@ -136,10 +139,10 @@ def build_parser() -> argparse.ArgumentParser:
     _option(q3, "--sweep-to", "m", 0.60, "largest swept pitch")
     _option(q3, "--sweep-step", "m", 0.01, "pitch step of the sweep")
     q3.add_argument(
-        "--bisect",
-        action="store_true",
-        help="also bisect the pitch with the exact certificate alone and compare (~15 more "
-        "certificates, about 30 s)",
+        "--no-bisect",
+        dest="bisect",
+        action="store_false",
+        help="skip the independent bisection of the pitch by the certificate alone (~20 s)",
     )
     _add_common(q3)
     q4 = tasks.add_parser(
@@ -229,6 +232,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args.out.mkdir(exist_ok=True)
         _run_task(args, progress)
+    except (np.linalg.LinAlgError, HeadScheduleError) as error:  # ValueErrors, but solver failures
+        print(f"bench-dragon {args.task}: failed: {error}", file=sys.stderr)
+        return EXIT_FAILURE
     except (ValueError, OSError) as error:
         print(f"bench-dragon {args.task}: error: {error}", file=sys.stderr)
         return EXIT_USAGE

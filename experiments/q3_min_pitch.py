@@ -53,7 +53,7 @@ class MinPitchSettings:
     sweep_from: float = 0.30
     sweep_to: float = 0.60
     sweep_step: float = 0.01
-    bisect: bool = False
+    bisect: bool = True
 
     def pitches(self) -> np.ndarray:
         """The swept pitches, validated."""
@@ -115,7 +115,7 @@ def run(settings: MinPitchSettings, out: Path, progress: Progress | None = None)
         "evidence": {
             "bisection_bracket_m": list(found.bisection)
             if found.bisection
-            else "not run here (--bisect runs it; tests/test_min_pitch.py always does)",
+            else "skipped (--no-bisect); tests/test_min_pitch.py always runs it",
             "certificate_above": _evidence(found.above),
             "certificate_below": _evidence(found.below),
             "grazing_nlp": found.nlp,

@@ -31,15 +31,10 @@ class AllSettings:
 
 
 def available_tasks() -> list[tuple[str, object, type, str]]:
-    """The tasks whose scripts exist, with their modules and settings classes."""
+    """Every task with its module and settings class (a missing script is an error)."""
     found = []
     for name, module_name, settings_name, title in TASKS:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as error:
-            if error.name != module_name:
-                raise
-            continue
+        module = importlib.import_module(module_name)
         found.append((name, module, getattr(module, settings_name), title))
     return found
 

@@ -159,7 +159,7 @@ def grazing_nlp(
     rows = [chain(u, t, q), ca.mtimes(j_u, w) + j_t, gap, moment]
     for p, (i, j) in enumerate(pairs):
         rows.append(separation(corners(i), corners(j), angles[p], offsets[p]))
-    rows.append(ca.fmin(outside, 0.0) if at_end else outside)
+    rows.append(ca.SX(0.0) if at_end else outside)  # at_end: already an equality above
     nlp = {
         "x": ca.vertcat(u, w, t, shape, angles, offsets),
         "p": ca.vertcat(speed, start, disc),

@@ -85,16 +85,23 @@ MIN_ENTRY_THETA = 2.0
 the path has theta >= the entry's, and from 2 rad on :func:`spiral_polar_angle` is
 exact to rounding."""
 
+MAX_RADIUS = 1000.0
+"""Largest disc radius (m) accepted: far beyond any dragon, and far below overflow."""
+
 _SPIRAL = ArchimedeanSpiral(1.0)  # its expressions read the pitch from q, not from itself
 _ARC_FIELDS = 5  # centre x, centre y, radius, start angle, signed turn
 
 
-def require_positive(name: str, value: float, unit: str) -> float:
-    """``value`` as a float, or a ``ValueError`` naming ``name``, its unit and the range > 0."""
+def require_positive(name: str, value: float, unit: str, high: float = math.inf) -> float:
+    """``value`` as a float, or a ``ValueError`` naming ``name``, its unit and the range.
+
+    The range is > 0, and <= ``high`` if one is given.
+    """
+    allowed = "> 0" if high == math.inf else f"in (0, {high:g}]"
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name} must be a finite number > 0 ({unit}), got {value!r}")
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite number > 0 ({unit}), got {value!r}")
+        raise ValueError(f"{name} must be a finite number {allowed} ({unit}), got {value!r}")
+    if not (math.isfinite(value) and 0 < value <= high):
+        raise ValueError(f"{name} must be a finite number {allowed} ({unit}), got {value!r}")
     return float(value)
 
 
@@ -248,7 +255,7 @@ def s_curve(
         theta_E > 0), so there is no further failure mode.
     """
     pitch = require_positive("pitch", pitch, "m")
-    radius = require_positive("radius", radius, "m")
+    radius = require_positive("radius", radius, "m", MAX_RADIUS)
     ratio = require_positive("ratio", ratio, "r1 / r2")
     b = pitch / (2 * math.pi)
     theta = _entry_theta(b, radius, entry_theta)
@@ -291,7 +298,7 @@ def s_curve_length(pitch: float, radius: float, entry_theta: float | None = None
     docstring); parameters as for :func:`s_curve`.
     """
     pitch = require_positive("pitch", pitch, "m")
-    radius = require_positive("radius", radius, "m")
+    radius = require_positive("radius", radius, "m", MAX_RADIUS)
     b = pitch / (2 * math.pi)
     theta = _entry_theta(b, radius, entry_theta)
     return 2 * b * math.hypot(1.0, theta) * math.atan(theta)

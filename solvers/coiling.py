@@ -21,13 +21,16 @@ from solvers.trajectory import Trajectory, TrajectorySolver
 MAX_PITCH = 100.0
 """Largest pitch (m) accepted: beyond it the dragon is a few turns of a huge spiral and
 arc lengths lose the precision the 1e-9 m checks need (and 1e300 overflows)."""
+MAX_HEAD_SPEED = 100.0
+"""Largest head speed (m/s) accepted: the speed checks' absolute tolerances assume speeds of
+order 1 m/s."""
 MAX_START_TURN = 10_000.0
 """Largest start turn accepted, for the same reason."""
 
 
 def _finite(name: str, value: float, low: float, unit: str, high: float = math.inf) -> float:
     allowed = f"> {low}" if high == math.inf else f"in ({low}, {high}]"
-    if not isinstance(value, (int, float, np.floating)) or isinstance(value, bool):
+    if not isinstance(value, (int, float, np.floating, np.integer)) or isinstance(value, bool):
         raise ValueError(f"{name} must be a number {allowed} {unit}, got {value!r}")
     if not (math.isfinite(value) and low < value <= high):
         raise ValueError(f"{name} must be a finite number {allowed} {unit}, got {value!r}")
@@ -81,7 +84,7 @@ def coiling_trajectory(
     """
     pitch = _finite("pitch", pitch, 0, "m", MAX_PITCH)
     start_turn = _finite("start_turn", start_turn, 0, "turns", MAX_START_TURN)
-    head_speed = _finite("head_speed", head_speed, 0, "m/s")
+    head_speed = _finite("head_speed", head_speed, 0, "m/s", MAX_HEAD_SPEED)
     times = np.asarray(times, float).ravel()
     if times.size == 0 or not np.all(np.isfinite(times)):
         raise ValueError("times must be a non-empty array of finite numbers (s)")

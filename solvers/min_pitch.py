@@ -36,7 +36,7 @@ from formulation.grazing import Contact, grazing_nlp
 from formulation.paths import ArchimedeanSpiral
 from solvers import certificate as cert
 from solvers import rectangles
-from solvers.coiling import coiling_trajectory
+from solvers.coiling import MAX_HEAD_SPEED, coiling_trajectory
 from solvers.ipopt import IpoptProblem, IpoptSettings
 from solvers.path_eval import PathEvaluator
 from solvers.termination import _candidates
@@ -69,7 +69,7 @@ class Approach:
     @property
     def smallest_gap(self) -> float:
         """The nearest miss (feasible) or 0 at the first contact (m)."""
-        return float(self.certificate.closest["gap"]) if self.feasible else 0.0
+        return float(self.certificate.closest.get("gap", np.inf)) if self.feasible else 0.0
 
 
 @dataclass(frozen=True)
@@ -105,6 +105,10 @@ def approach_end(pitch: float, radius: float, start_turn: float, head_speed: flo
     """
     if not (math.isfinite(radius) and radius > 0):
         raise ValueError(f"radius must be a finite number > 0 m, got {radius!r}")
+    if not (math.isfinite(head_speed) and 0 < head_speed <= MAX_HEAD_SPEED):
+        raise ValueError(
+            f"head_speed must be a finite number in (0, {MAX_HEAD_SPEED:g}] m/s, got {head_speed!r}"
+        )
     spiral = ArchimedeanSpiral(pitch)
     start = spiral.polar_angle_of_turn(start_turn)
     if radius >= spiral.b * start:
@@ -297,6 +301,11 @@ def _solve_grazing(
     moment, the contact is demanded at the disc instead of a minimum in time.
     """
     closest = feasible.certificate.closest
+    if "time" not in closest:
+        raise MinPitchError(
+            f"min pitch: the certificate at {feasible.pitch} m recorded no exact gap to start "
+            "the grazing NLP from"
+        )
     t0 = float(closest["time"])
     at_end = feasible.t_end - t0 < 1e-6 * max(1.0, feasible.t_end)
     start = coiling_trajectory(np.array([t0]), feasible.pitch, start_turn, head_speed, dragon)

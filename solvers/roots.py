@@ -4,8 +4,9 @@ The circle of one link length around a handle meets the path in several points.
 The physical next handle is the first of them behind: walking back along the
 path from handle k, the distance to handle k grows from 0 and must reach the
 link length for the first time exactly at handle k + 1. The check samples the
-distance at interior points of every link's parameter interval and demands
-that it grows strictly and stays below the link length. A far root (one turn
+distance at interior points of every link's parameter interval (a sampled
+check, ``SAMPLES_PER_LINK`` points) and demands that it grows strictly and
+stays below the link length there. A far root (one turn
 further out) fails it: on the way there the distance rises above the link
 length and falls again.
 """

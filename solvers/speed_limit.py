@@ -150,8 +150,12 @@ def supported_window(
 
 
 def check_limit(limit: float) -> float:
-    """``limit`` (m/s) as a float, or a ``ValueError`` unless it is finite and > 0."""
-    return require_positive("limit", limit, "m/s")
+    """``limit`` (m/s) as a float, or a ``ValueError`` unless it is finite, > 0 and <= 100.
+
+    (Beyond 100 m/s the answer's absolute tolerance of 1e-6 m/s is below the
+    rounding of the speeds.)
+    """
+    return require_positive("limit", limit, "m/s", 100.0)
 
 
 def check_window(window: Sequence[float], dragon: Dragon = CONTEST_DRAGON) -> tuple[float, float]:

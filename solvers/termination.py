@@ -3,7 +3,8 @@
 The run has three parts that check each other:
 
 1. The certificate (:mod:`solvers.certificate`, plain numpy, exact rectangle
-   test, no CasADi) walks the motion from ``t_start`` and proves that no two
+   test, no CasADi) walks the motion from ``t_start`` and certifies (under its
+   rate-regularity assumption, checked at every refinement midpoint) that no two
    non-adjacent benches touch before a time t_lo, and that a pair overlaps at
    t_hi = t_lo + 1e-7 s. It also locates the contact in a coarse scan interval.
 2. The termination NLP (:mod:`formulation.termination`) is solved by Ipopt
@@ -195,6 +196,12 @@ def termination(
 
 def _require_apart(trajectory: Trajectory, dragon: Dragon, t_start: float) -> None:
     contact = _exact_contact(trajectory, dragon)
+    if contact["gap"] < 0 and t_start == 0:
+        i, j = contact["pair"]
+        raise ValueError(
+            f"pitch is too small for this dragon: at t = 0 benches {i} and {j} already overlap "
+            f"by {-contact['gap']:.6f} m; choose a larger pitch (or start_turn)"
+        )
     if contact["gap"] < 0:
         i, j = contact["pair"]
         raise ValueError(

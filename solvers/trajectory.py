@@ -11,7 +11,9 @@ hold at every instant, so dg/du du/dt + dg/dt = 0 and
 
 both Jacobians exact from CasADi. The velocity of handle k is p'(u_k) du_k/dt.
 The rigid-bench rule (equal velocity components along each bench at its two
-handles) is then checked on these velocities.
+handles) is then evaluated on these velocities: a consistency check of the
+derivatives (it follows from the same link equations); the independent check
+of the speeds is the reference solver (``solvers.verification``).
 """
 
 from __future__ import annotations

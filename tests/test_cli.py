@@ -126,6 +126,15 @@ BAD_VALUES = [
     ("q4", "--pitch", "0.2", "pitch"),
     ("q4", "--pitch", "inf", "--pitch"),
     ("q4", "--head-speed", "-1", "head_speed"),
+    ("q4", "--radius", "1e300", "radius"),
+    ("q3", "--head-speed", "1e300", "head_speed"),
+    ("q2", "--head-speed", "1e300", "head_speed"),
+    ("q5", "--limit", "0", "limit"),
+    ("q5", "--limit", "1e300", "limit"),
+    ("q5", "--radius", "1e300", "radius"),
+    ("q5", "--ratio", "nan", "--ratio"),
+    ("q1", "--step", "abc", "--step"),
+    ("q1", "--t-end", "1e300", "step"),
 ]
 
 

@@ -24,7 +24,7 @@ def test_summary_lists_answers_tables_and_files(tmp_path):
 def test_every_task_script_is_found():
     names = [name for name, *_ in available_tasks()]
     assert names == [name for name, *_ in TASKS][: len(names)]
-    assert names[:4] == ["q1", "q2", "q3", "q4"]
+    assert names == ["q1", "q2", "q3", "q4", "q5"]
 
 
 def test_animation_is_a_gif_and_bad_settings_are_refused(tmp_path):

@@ -90,6 +90,9 @@ def test_bad_parameters_are_refused():
         termination(pitch=-0.5)
     with pytest.raises(ValueError, match="t_start"):
         termination(t_start=-1.0)
+    # benches on neighbouring turns overlap from the start: the pitch is named, not t_start
+    with pytest.raises(ValueError, match="pitch is too small"):
+        termination(pitch=0.35)
 
 
 @pytest.mark.parametrize("pitch", [0.8, 1.0])
