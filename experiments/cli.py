@@ -144,6 +144,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_false",
         help="skip the independent bisection of the pitch by the certificate alone (~20 s)",
     )
+    q3.add_argument(
+        "--n-benches", type=int, default=223, help="number of benches, >= 2 (default 223)"
+    )
+    _option(q3, "--head-length", "m", 3.41, "length of the head bench")
+    _option(q3, "--body-length", "m", 2.20, "length of every body bench and of the tail")
+    _option(q3, "--width", "m", 0.30, "width of every bench")
+    _option(q3, "--hole-offset", "m", 0.275, "distance of each hole's centre from its bench end")
     _add_common(q3)
     q4 = tasks.add_parser(
         "q4",

@@ -45,6 +45,8 @@ class MinPitchSettings:
         The pitches swept (m).
     bisect
         Also bisect the sweep's bracket with the certificate alone and compare.
+    n_benches, head_length, body_length, width, hole_offset
+        The dragon (m); the tail bench is as long as a body bench.
     """
 
     radius: float = 4.5
@@ -54,6 +56,22 @@ class MinPitchSettings:
     sweep_to: float = 0.60
     sweep_step: float = 0.01
     bisect: bool = True
+    n_benches: int = 223
+    head_length: float = 3.41
+    body_length: float = 2.20
+    width: float = 0.30
+    hole_offset: float = 0.275
+
+    def dragon(self) -> Dragon:
+        """The dragon these settings describe (the tail as long as a body bench)."""
+        return Dragon(
+            n_benches=self.n_benches,
+            head_length=self.head_length,
+            body_length=self.body_length,
+            tail_length=self.body_length,
+            width=self.width,
+            hole_offset=self.hole_offset,
+        )
 
     def pitches(self) -> np.ndarray:
         """The swept pitches, validated."""
@@ -78,7 +96,7 @@ def run(settings: MinPitchSettings, out: Path, progress: Progress | None = None)
     """Compute Task 3 and write its files into ``out``; return the summary."""
     progress = progress or Progress("q3", stream=None)
     out = Path(out)
-    dragon = Dragon()
+    dragon = settings.dragon()
     pitches = settings.pitches()
     with progress.step(f"sweeping {pitches.size} pitches, solving the grazing NLP, certifying"):
         found = min_pitch(

@@ -135,6 +135,10 @@ BAD_VALUES = [
     ("q5", "--ratio", "nan", "--ratio"),
     ("q1", "--step", "abc", "--step"),
     ("q1", "--t-end", "1e300", "step"),
+    ("q3", "--n-benches", "1", "n_benches"),
+    ("q3", "--n-benches", "2.5", "--n-benches"),
+    ("q3", "--width", "-0.3", "width"),
+    ("q3", "--hole-offset", "5", "hole_offset"),
 ]
 
 
