@@ -31,6 +31,7 @@ from formulation.turnaround import TurnaroundGeometry, TurnaroundPath, s_curve, 
 from solvers import turnaround_reference
 from solvers.certificate import certify
 from solvers.path_eval import PathEvaluator
+from solvers.shortest_turnaround import shortest_turnaround
 from solvers.trajectory import Trajectory
 from solvers.turnaround import (
     reference_curve,
@@ -160,11 +161,14 @@ def shortest_section(settings: Q4Settings, dragon: Dragon, times: np.ndarray) ->
 
     Entering the S-curve at a point of the in-spiral inside the disc shortens
     it; the smaller arc shrinks too, until the head's bench no longer fits as
-    its chord: that is the binding constraint (:func:`shortest_entry`). The
+    its chord: that is the binding constraint (:func:`shortest_entry`, and the
+    shape NLP of :mod:`solvers.shortest_turnaround` with the non-overlap
+    constraints, which must agree with it). The
     motion along it is solved by the same NLP, checked by the independent
     solver, and certified free of contacts by the exact test.
     """
     geometry = shortest_entry(settings.pitch, settings.radius, settings.ratio, dragon)
+    by_nlp = shortest_turnaround(settings.pitch, settings.radius, settings.ratio, dragon=dragon)
     motion = turnaround_trajectory(
         times,
         settings.pitch,
@@ -187,6 +191,19 @@ def shortest_section(settings: Q4Settings, dragon: Dragon, times: np.ndarray) ->
             f"the second arc (radius {geometry.arc2.radius:.6f} m); no benches touch"
         ),
         "min_gap": clearance,
+        "shape_nlp": {
+            "entry_polar_angle_rad": by_nlp.entry_theta,
+            "length_m": by_nlp.length,
+            "closed_form_entry_polar_angle_rad": by_nlp.closed_form_entry_theta,
+            "disagreement_rad": by_nlp.disagreement,
+            "pairs_kept_apart": by_nlp.n_pairs,
+            "largest_separation_multiplier": by_nlp.separation_multipliers_max,
+            "status": by_nlp.status,
+            "iterations": by_nlp.iterations,
+            "what": "minimise L(theta_E) s.t. chain at the nearest-miss moment, a separating "
+            "line for every pair within 0.5 m then, and both arcs >= half the head link; "
+            "the separation multipliers ~0 show non-overlap is not the binding constraint",
+        },
         "max_handle_speed_m_per_s": float(motion.speed.max()),
         "contest_max_handle_speed_m_per_s": None,
         "independent_solver_disagreement": agreement.as_dict(),

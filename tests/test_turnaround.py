@@ -381,3 +381,20 @@ def test_shortest_entry_keeps_the_smaller_arc_wide_enough(ratio):
     curve = ref.construct_s_curve(1.7, 4.5, ratio, geometry.entry_theta)
     assert min(curve.r1, curve.r2) == pytest.approx(LINKS.max() / 2 + FIT_MARGIN, abs=1e-9)
     assert curve.r1 == pytest.approx(ratio * curve.r2, rel=1e-12)
+
+
+def test_shape_nlp_finds_the_closed_form_shortest_entry():
+    """The NLP over the entry angle (with non-overlap rows) lands on the arc-fit optimum."""
+    from formulation.turnaround_shape import shape_parameters
+    from solvers.shortest_turnaround import shortest_turnaround
+
+    theta = ca.SX.sym("theta")
+    q = ca.Function("q", [theta], [shape_parameters(PITCH, theta, RATIO)])
+    for entry in (s_curve(PITCH, RADIUS, RATIO).entry_theta, 12.0):
+        numeric = s_curve(PITCH, RADIUS, RATIO, entry).path_params()
+        assert np.max(np.abs(np.asarray(q(entry)).ravel() - numeric)) <= 1e-12
+    found = shortest_turnaround(PITCH, RADIUS, RATIO)
+    curve = ref.construct_s_curve(PITCH, RADIUS, RATIO, found.entry_theta)
+    assert found.disagreement <= 1e-9
+    assert found.length == pytest.approx(curve.length, abs=1e-9)
+    assert found.n_pairs > 0 and found.separation_multipliers_max <= 1e-6  # not binding
