@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments import run_all
 from experiments.progress import Progress
 from solvers.initial_guess import HeadScheduleError
 
@@ -207,11 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 TASKS: dict[str, tuple[str, str]] = {
-    "q1": ("experiments.q1_coiling", "CoilingSettings"),
-    "q2": ("experiments.q2_termination", "TerminationSettings"),
-    "q3": ("experiments.q3_min_pitch", "MinPitchSettings"),
-    "q4": ("experiments.q4_turnaround", "Q4Settings"),
-    "q5": ("experiments.q5_speed_limit", "SpeedLimitSettings"),
+    **{name: (module, settings) for name, module, settings, _ in run_all.TASKS},
     "all": ("experiments.run_all", "AllSettings"),
     "animate": ("experiments.animate", "AnimationSettings"),
 }

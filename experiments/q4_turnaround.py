@@ -35,7 +35,6 @@ from solvers.shortest_turnaround import shortest_turnaround
 from solvers.trajectory import Trajectory
 from solvers.turnaround import (
     reference_curve,
-    shortest_entry,
     turnaround_trajectory,
     verify_turnaround,
 )
@@ -161,14 +160,16 @@ def shortest_section(settings: Q4Settings, dragon: Dragon, times: np.ndarray) ->
 
     Entering the S-curve at a point of the in-spiral inside the disc shortens
     it; the smaller arc shrinks too, until the head's bench no longer fits as
-    its chord: that is the binding constraint (:func:`shortest_entry`, and the
+    its chord: that is the binding constraint (:func:`solvers.turnaround.shortest_entry`, and the
     shape NLP of :mod:`solvers.shortest_turnaround` with the non-overlap
     constraints, which must agree with it). The
     motion along it is solved by the same NLP, checked by the independent
     solver, and certified free of contacts by the exact test.
     """
-    geometry = shortest_entry(settings.pitch, settings.radius, settings.ratio, dragon)
     by_nlp = shortest_turnaround(settings.pitch, settings.radius, settings.ratio, dragon=dragon)
+    geometry = s_curve(
+        settings.pitch, settings.radius, settings.ratio, by_nlp.closed_form_entry_theta
+    )
     motion = turnaround_trajectory(
         times,
         settings.pitch,

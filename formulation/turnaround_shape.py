@@ -94,7 +94,7 @@ def shortest_turnaround_nlp(
     margin: float,
 ) -> ShortestTurnaroundNLP:
     """Build the NLP; ``template`` supplies the path's expressions (its numbers are unused)."""
-    chain, layout = chain_function(template, dragon)
+    chain, _ = chain_function(template, dragon)
     n = dragon.n_handles
     theta = ca.SX.sym("theta_E")
     u = ca.SX.sym("u", n)
@@ -115,5 +115,4 @@ def shortest_turnaround_nlp(
         "f": s_curve_length(pitch, theta),
         "g": ca.vertcat(*rows),
     }
-    del layout
     return ShortestTurnaroundNLP(nlp=nlp, pairs=tuple(pairs), n_handles=n)

@@ -39,7 +39,7 @@ from solvers import rectangles
 from solvers.coiling import MAX_HEAD_SPEED, coiling_trajectory
 from solvers.ipopt import IpoptProblem, IpoptSettings
 from solvers.path_eval import PathEvaluator
-from solvers.termination import _candidates
+from solvers.termination import candidate_pairs, witness
 
 PITCH_TOL = 1e-6
 """Certificates at answer +- this (m) must say feasible / infeasible."""
@@ -310,7 +310,7 @@ def _solve_grazing(
     at_end = feasible.t_end - t0 < 1e-6 * max(1.0, feasible.t_end)
     start = coiling_trajectory(np.array([t0]), feasible.pitch, start_turn, head_speed, dragon)
     contact = _contact_features(start, dragon, tuple(closest["pair"]))
-    others, angles, offsets = _candidates([start], dragon)
+    others, angles, offsets = candidate_pairs([start], dragon)
     keep = [k for k, pair in enumerate(others) if pair != tuple(closest["pair"])]
     pairs = tuple(others[k] for k in keep)
     spiral = ArchimedeanSpiral(feasible.pitch)
@@ -351,9 +351,7 @@ def _contact_features(moment, dragon: Dragon, pair: tuple[int, int]) -> Contact:
     """Which corner of the pair is nearest to which edge, by the exact test."""
     corners = rectangles.bench_corners(moment.x[:, 0], moment.y[:, 0], dragon)
     i, j = pair
-    sd = rectangles.signed_distance(corners[i], corners[j])
-    corner_bench, edge_bench = (i, j) if int(sd.corner_of) == 0 else (j, i)
-    return Contact(corner_bench, int(sd.corner), edge_bench, int(sd.edge))
+    return witness(rectangles.signed_distance(corners[i], corners[j]), (), pair)
 
 
 def _confirm(result: MinPitch) -> None:

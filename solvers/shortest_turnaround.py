@@ -21,7 +21,7 @@ from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.turnaround import TurnaroundPath, s_curve
 from formulation.turnaround_shape import shortest_turnaround_nlp
 from solvers.ipopt import IpoptProblem, IpoptSettings
-from solvers.termination import _margins
+from solvers.termination import separating_margins
 from solvers.turnaround import FIT_MARGIN, shortest_entry, turnaround_trajectory
 
 NEAR_GAP = 0.5
@@ -80,7 +80,7 @@ def shortest_turnaround(
     contest = s_curve(pitch, radius, ratio)
     start = turnaround_trajectory(np.array([moment]), pitch, radius, ratio, 1.0, dragon)
     i, j = np.triu_indices(dragon.n_benches, k=2)
-    margin, (angles, offsets) = _margins(start.x[:, 0], start.y[:, 0], dragon, i, j)
+    margin, (angles, offsets) = separating_margins(start.x[:, 0], start.y[:, 0], dragon, i, j)
     near = np.flatnonzero(margin < NEAR_GAP)
     pairs = tuple(zip(i[near].tolist(), j[near].tolist(), strict=True))
     model = shortest_turnaround_nlp(

@@ -29,6 +29,7 @@ import numpy as np
 
 from formulation.benches import bench_corners
 from formulation.dragon import CONTEST_DRAGON, Dragon
+from formulation.grazing import Contact
 from formulation.paths import ArchimedeanSpiral
 from formulation.termination import termination_nlp
 from solvers import certificate as cert
@@ -71,9 +72,8 @@ class Termination:
         Which corner touches which edge: ``corner`` = (bench, corner name),
         ``edge`` = (bench, edge name), from the exact test at ``time``.
     contact_gap
-        Exact signed distance of the pair at ``time`` (m), ~0.
-    min_gap_all_pairs
-        Smallest exact signed distance over all non-adjacent pairs at ``time``.
+        Exact signed distance of the pair at ``time`` (m), ~0: the smallest
+        over all non-adjacent pairs (the pair is the closest one).
     certificate
         The independent certificate (bracket, certified minimum gap, near miss).
     bracket
@@ -90,7 +90,6 @@ class Termination:
     corner: tuple[int, str]
     edge: tuple[int, str]
     contact_gap: float
-    min_gap_all_pairs: float
     certificate: cert.Certificate
     bracket: tuple[float, float]
     nlp: dict
@@ -157,7 +156,7 @@ def termination(
         for t in (t_a, (t_a + t_b) / 2, t_b)
     ]
     before = moments[0]
-    pairs, angles, offsets = _candidates(moments, dragon)
+    pairs, angles, offsets = candidate_pairs(moments, dragon)
     model = termination_nlp(ArchimedeanSpiral(pitch), dragon, pairs)
     problem = IpoptProblem(model.nlp, TERMINATION_SETTINGS, "termination")
     lbg, ubg = model.constraint_bounds()
@@ -179,7 +178,6 @@ def termination(
         corner=contact["corner"],
         edge=contact["edge"],
         contact_gap=contact["gap"],
-        min_gap_all_pairs=contact["gap"],
         certificate=certificate,
         bracket=(t_a, t_b),
         nlp={
@@ -217,13 +215,20 @@ def _exact_contact(trajectory: Trajectory, dragon: Dragon) -> dict:
     sd = rectangles.signed_distance(corners[i], corners[j])
     k = int(np.argmin(sd.distance))
     pair = (int(i[k]), int(j[k]))
-    corner_bench, edge_bench = (pair[0], pair[1]) if sd.corner_of[k] == 0 else (pair[1], pair[0])
+    contact = witness(sd, k, pair)
     return {
         "pair": pair,
         "gap": float(sd.distance[k]),
-        "corner": (corner_bench, rectangles.CORNER_NAMES[int(sd.corner[k])]),
-        "edge": (edge_bench, rectangles.EDGE_NAMES[int(sd.edge[k])]),
+        "corner": (contact.corner_bench, rectangles.CORNER_NAMES[contact.corner]),
+        "edge": (contact.edge_bench, rectangles.EDGE_NAMES[contact.edge]),
     }
+
+
+def witness(sd: rectangles.SignedDistance, k, pair: tuple[int, int]) -> Contact:
+    """Entry ``k`` of the exact test of ``pair`` as a corner of one bench against an edge."""
+    first, second = pair
+    corner_bench, edge_bench = (first, second) if int(sd.corner_of[k]) == 0 else (second, first)
+    return Contact(corner_bench, int(sd.corner[k]), edge_bench, int(sd.edge[k]))
 
 
 def _confirm(result: Termination) -> None:
@@ -257,7 +262,7 @@ def _corner_function(dragon: Dragon) -> ca.Function:
     return ca.Function("corners", [x, y], [ca.vertcat(*cx), ca.vertcat(*cy)])
 
 
-def _candidates(
+def candidate_pairs(
     moments: list[Trajectory], dragon: Dragon
 ) -> tuple[list[tuple[int, int]], np.ndarray, np.ndarray]:
     """Pairs that may touch within the bracket, with a starting separating line for each.
@@ -272,7 +277,7 @@ def _candidates(
     i, j = np.triu_indices(dragon.n_benches, k=2)
     margins, lines = [], []
     for moment in moments:
-        margin, line = _margins(moment.x[:, 0], moment.y[:, 0], dragon, i, j)
+        margin, line = separating_margins(moment.x[:, 0], moment.y[:, 0], dragon, i, j)
         margins.append(margin)
         lines.append(line)
     keep = np.min(margins, axis=0) < CANDIDATE_GAP
@@ -283,7 +288,7 @@ def _candidates(
     return pairs, angles[keep], offsets[keep]
 
 
-def _margins(
+def separating_margins(
     x: np.ndarray, y: np.ndarray, dragon: Dragon, i: np.ndarray, j: np.ndarray
 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """Best margin over ``ANGLES`` of the pairs (i, j), with its line (angle, offset).
