@@ -26,10 +26,10 @@ from experiments.progress import Progress
 from formulation.dragon import Dragon
 from formulation.paths import ArchimedeanSpiral
 from formulation.turnaround import TurnaroundPath, s_curve
-from solvers.coiling import coiling_trajectory
-from solvers.path_eval import PathEvaluator
-from solvers.termination import termination
-from solvers.turnaround import turnaround_trajectory
+from solvers.numerics.path_eval import PathEvaluator
+from solvers.tasks.coiling import coiling_trajectory
+from solvers.tasks.termination import termination
+from solvers.tasks.turnaround import turnaround_trajectory
 
 
 @dataclass(frozen=True)

@@ -22,8 +22,8 @@ import numpy as np
 from experiments.atomic import atomic_write_json
 from formulation.dragon import Dragon
 from formulation.paths import ArchimedeanSpiral
-from solvers import reference
-from solvers.trajectory import TrajectorySolver
+from solvers.independent import reference
+from solvers.numerics.trajectory import TrajectorySolver
 
 
 def median_seconds(run: Callable[[], object], repeat: int) -> tuple[float, list[float]]:
@@ -60,7 +60,7 @@ def _task1_reference() -> None:
 
 def _task4_nlp() -> float:
     from formulation.turnaround import s_curve
-    from solvers.turnaround import TurnaroundSolver
+    from solvers.tasks.turnaround import TurnaroundSolver
 
     solver = TurnaroundSolver(Dragon(), 201)
     clock = solver.solve(np.arange(-100.0, 101.0), 1.0, 0.0, s_curve(1.7, 4.5, 2.0).path_params())

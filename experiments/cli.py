@@ -20,7 +20,7 @@ import numpy as np
 
 from experiments import run_all
 from experiments.progress import Progress
-from solvers.initial_guess import HeadScheduleError
+from solvers.numerics.initial_guess import HeadScheduleError
 
 EXIT_USAGE = 2
 EXIT_FAILURE = 1

@@ -1,6 +1,6 @@
 """Task 1: the dragon coiling in, every handle every second, result1.xlsx.
 
-The script only orchestrates: it asks ``solvers.coiling`` for the motion (one
+The script only orchestrates: it asks ``solvers.tasks.coiling`` for the motion (one
 Ipopt solve), checks it against the independent solver, and writes the xlsx,
 the 7-handle table, a JSON summary and a figure.
 """
@@ -21,9 +21,9 @@ from experiments.tables import CONTEST_TABLE_HANDLES, write_table
 from experiments.xlsx import template_path, write_motion_workbook
 from formulation.dragon import Dragon
 from formulation.paths import ArchimedeanSpiral
-from solvers.coiling import coiling_trajectory
-from solvers.path_eval import PathEvaluator
-from solvers.verification import verify_coiling
+from solvers.numerics.path_eval import PathEvaluator
+from solvers.numerics.verification import verify_coiling
+from solvers.tasks.coiling import coiling_trajectory
 
 TABLE_EVERY = 60.0
 """The contest's table shows every 60th second."""

@@ -1,6 +1,6 @@
 """Task 2: the termination moment, result2.xlsx, the contact and the gap history.
 
-``solvers.termination`` finds the moment (certificate + termination NLP, each
+``solvers.tasks.termination`` finds the moment (certificate + termination NLP, each
 checking the other); this script checks the dragon at that moment against the
 independent solver and writes the xlsx, the 7-handle table, a JSON summary and
 two figures: the contact with a zoomed inset, and the smallest gap over time.
@@ -22,12 +22,12 @@ from experiments.tables import CONTEST_TABLE_HANDLES, write_table
 from experiments.xlsx import template_path, write_snapshot_workbook
 from formulation.dragon import Dragon
 from formulation.paths import ArchimedeanSpiral
-from solvers import rectangles
-from solvers.certificate import spiral_motion
-from solvers.coiling import reachable_time
-from solvers.path_eval import PathEvaluator
-from solvers.termination import Termination, termination
-from solvers.verification import verify_coiling
+from solvers.independent import rectangles
+from solvers.independent.certificate import spiral_motion
+from solvers.numerics.path_eval import PathEvaluator
+from solvers.numerics.verification import verify_coiling
+from solvers.tasks.coiling import reachable_time
+from solvers.tasks.termination import Termination, termination
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Task 3: the smallest pitch that reaches the turnaround disc, with its evidence.
 
-``solvers.min_pitch`` sweeps the pitch (each pitch certified exactly), polishes
+``solvers.tasks.min_pitch`` sweeps the pitch (each pitch certified exactly), polishes
 the answer with the grazing NLP and confirms it by certificates just above
 and below (and, on request, by an independent bisection). This script writes q3.json and two
 figures: the sweep (smallest gap over the approach against the pitch) and the
@@ -22,11 +22,11 @@ from experiments.progress import Progress
 from experiments.q2_termination import smallest_gaps
 from formulation.dragon import Dragon
 from formulation.paths import ArchimedeanSpiral
-from solvers import rectangles
-from solvers.certificate import spiral_motion
-from solvers.coiling import coiling_trajectory
-from solvers.min_pitch import Approach, MinPitch, approach_end, min_pitch
-from solvers.path_eval import PathEvaluator
+from solvers.independent import rectangles
+from solvers.independent.certificate import spiral_motion
+from solvers.numerics.path_eval import PathEvaluator
+from solvers.tasks.coiling import coiling_trajectory
+from solvers.tasks.min_pitch import Approach, MinPitch, approach_end, min_pitch
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Task 4: turning around on the S-curve, every handle every second, result4.xlsx.
 
 The script only orchestrates: it builds the S-curve (``formulation.turnaround``),
-asks ``solvers.turnaround`` for the motion from -100 s to 100 s (one Ipopt
+asks ``solvers.tasks.turnaround`` for the motion from -100 s to 100 s (one Ipopt
 solve), checks it against the independent numpy solver, and writes the xlsx,
 the 7-handle table, a JSON summary and two figures. It also answers the
 contest's question whether another ratio of the arcs gives a shorter curve.
@@ -28,12 +28,12 @@ from experiments.tables import CONTEST_TABLE_HANDLES, write_table
 from experiments.xlsx import template_path, write_motion_workbook
 from formulation.dragon import Dragon
 from formulation.turnaround import TurnaroundGeometry, TurnaroundPath, s_curve, s_curve_length
-from solvers import turnaround_reference
-from solvers.certificate import certify
-from solvers.path_eval import PathEvaluator
-from solvers.shortest_turnaround import shortest_turnaround
-from solvers.trajectory import Trajectory
-from solvers.turnaround import (
+from solvers.independent import turnaround_reference
+from solvers.independent.certificate import certify
+from solvers.numerics.path_eval import PathEvaluator
+from solvers.numerics.trajectory import Trajectory
+from solvers.tasks.shortest_turnaround import shortest_turnaround
+from solvers.tasks.turnaround import (
     reference_curve,
     turnaround_trajectory,
     verify_turnaround,
@@ -160,8 +160,9 @@ def shortest_section(settings: Q4Settings, dragon: Dragon, times: np.ndarray) ->
 
     Entering the S-curve at a point of the in-spiral inside the disc shortens
     it; the smaller arc shrinks too, until the head's bench no longer fits as
-    its chord: that is the binding constraint (:func:`solvers.turnaround.shortest_entry`, and the
-    shape NLP of :mod:`solvers.shortest_turnaround` with the non-overlap
+    its chord: that is the binding constraint
+    (:func:`solvers.tasks.turnaround.shortest_entry`, and the
+    shape NLP of :mod:`solvers.tasks.shortest_turnaround` with the non-overlap
     constraints, which must agree with it). The
     motion along it is solved by the same NLP, checked by the independent
     solver, and certified free of contacts by the exact test.
@@ -218,7 +219,7 @@ def shortening_section(settings: Q4Settings, dragon: Dragon, ratios=LENGTH_RATIO
     solver's numerical tangency equation, so the table itself checks the claim
     that the length does not depend on the ratio. ``head_link_fits_both_arcs``
     says whether the dragon could take that S-curve at all (both radii at least
-    half the head's link, :func:`solvers.turnaround.check_dragon_fits`).
+    half the head's link, :func:`solvers.tasks.turnaround.check_dragon_fits`).
     """
     longest = float(dragon.link_lengths.max())
     rows = []

@@ -1,6 +1,6 @@
 """Task 5: the largest constant head speed for which no handle moves faster than the limit.
 
-The script only orchestrates: ``solvers.speed_limit`` finds the largest speed
+The script only orchestrates: ``solvers.tasks.speed_limit`` finds the largest speed
 ratio over the turnaround's whole passage (scans, joint-crossing NLPs and
 maximisation NLPs) and checks it with the independent numpy solver; this
 script adds the contest's -100..100 s window, what sampling every 1 s or
@@ -23,8 +23,9 @@ from experiments.progress import Progress
 from experiments.tables import handle_label
 from formulation.dragon import Dragon
 from formulation.turnaround import TurnaroundPath
-from solvers.path_eval import PathEvaluator
-from solvers.speed_limit import (
+from solvers.numerics.path_eval import PathEvaluator
+from solvers.numerics.verification import VerificationError
+from solvers.tasks.speed_limit import (
     CONTEST_WINDOW,
     FINE_STEP,
     JOINTS,
@@ -39,8 +40,7 @@ from solvers.speed_limit import (
     sampled_peak,
     speed_limit,
 )
-from solvers.turnaround import reference_curve, supported_times, turnaround_trajectory
-from solvers.verification import VerificationError
+from solvers.tasks.turnaround import reference_curve, supported_times, turnaround_trajectory
 
 SAMPLING_STEPS = (1.0, 0.1, REFERENCE_STEP)
 """Sampling steps (s at 1 m/s) whose result is reported next to the exact peak."""
@@ -183,7 +183,7 @@ def benches_section(result: SpeedLimit) -> list[dict]:
 
 
 def scaling_section() -> dict:
-    """Why one speed ratio decides the answer (derived in ``solvers.speed_limit``)."""
+    """Why one speed ratio decides the answer (derived in ``solvers.tasks.speed_limit``)."""
     return {
         "statement": "On a fixed path every handle's speed is the head speed times its speed "
         "ratio at the same head position: the chain equations depend on time only through "
@@ -322,7 +322,7 @@ def bracket_check_section(result: SpeedLimit, steps=BRACKET_STEPS) -> list[dict]
 
     Each grid (step h, starting k x the independent step after the window's
     start) is read off the independent scan and bracketed as the NLP route
-    brackets its own scan (:func:`solvers.speed_limit.possible_intervals`).
+    brackets its own scan (:func:`solvers.tasks.speed_limit.possible_intervals`).
     """
     independent, peak_time = result.independent, result.peak.time
     rows = []

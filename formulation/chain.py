@@ -13,7 +13,7 @@ equal to |p_k - p_{k+1}| - d_k to first order, so it reads in metres.
 
 These n + 1 equations in n + 1 unknowns are the whole kinematic model; which
 of their several roots is the physical one is decided by the initial guess and
-certified afterwards (``solvers.roots``).
+certified afterwards (``solvers.numerics.roots``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Tests of ``solvers.certificate``: certified first contact and minimum gap.
+"""Tests of ``solvers.independent.certificate``: certified first contact and minimum gap.
 
 The certificate's claims are checked independently of it: positions from the
 reference solver, the exact signed distance of every non-adjacent pair at the
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from formulation.dragon import Dragon
-from solvers import reference
-from solvers.certificate import certify, spiral_motion
-from solvers.rectangles import bench_corners, signed_distance
+from solvers.independent import reference
+from solvers.independent.certificate import certify, spiral_motion
+from solvers.independent.rectangles import bench_corners, signed_distance
 
 DRAGON = Dragon()
 PITCH, SPEED, THETA_START = 0.55, 1.0, 32 * math.pi

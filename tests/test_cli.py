@@ -12,7 +12,7 @@ import openpyxl
 import pytest
 
 from experiments.cli import main
-from solvers import reference
+from solvers.independent import reference
 
 
 @pytest.fixture(scope="module")

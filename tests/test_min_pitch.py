@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from formulation.dragon import Dragon
-from solvers import rectangles, reference
-from solvers.min_pitch import (
+from solvers.independent import rectangles, reference
+from solvers.tasks.min_pitch import (
     AGREEMENT_TOL,
     Approach,
     approach_end,

@@ -1,4 +1,4 @@
-"""Tests of ``solvers.rectangles``: bench corners and the exact signed distance.
+"""Tests of ``solvers.independent.rectangles``: bench corners and the exact signed distance.
 
 Expected values are derived by hand, or computed independently by brute force:
 the support-function form max over unit n of [min_B n.q - max_A n.p] maximised
@@ -17,7 +17,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from formulation.dragon import Dragon
-from solvers.rectangles import (
+from solvers.independent.rectangles import (
     CORNER_NAMES,
     EDGE_NAMES,
     bench_corners,

@@ -1,4 +1,4 @@
-"""Tests of the independent reference solver ``solvers.reference``.
+"""Tests of the independent reference solver ``solvers.independent.reference``.
 
 Every expected value here is derived by hand from the problem statement (pitch,
 start angle, link lengths, head speed) or checked by an independent computation
@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
 
-from solvers.reference import (
+from solvers.independent.reference import (
     arc_length,
     finite_difference_speeds,
     rigid_bench_speeds,

@@ -1,7 +1,7 @@
 """The separating-line constraint of the termination NLP against the exact polygon test.
 
-``solvers.separation`` maximises the margin of ``formulation.benches.separation``
-with Ipopt; ``solvers.rectangles`` computes the signed distance exactly with
+``solvers.numerics.separation`` maximises the margin of ``formulation.benches.separation``
+with Ipopt; ``solvers.independent.rectangles`` computes the signed distance exactly with
 numpy (vertex-edge distances, separating axes). They share no code.
 """
 
@@ -17,8 +17,8 @@ from hypothesis import strategies as st
 
 from formulation.benches import bench_corners
 from formulation.dragon import Dragon
-from solvers import rectangles
-from solvers.separation import separating_line
+from solvers.independent import rectangles
+from solvers.numerics.separation import separating_line
 
 TOL = 1e-9
 

@@ -19,8 +19,8 @@ from scipy.optimize import minimize_scalar
 from experiments.q5_speed_limit import SpeedLimitSettings, run
 from formulation.dragon import Dragon
 from formulation.turnaround import s_curve
-from solvers import turnaround_reference as ref
-from solvers.speed_limit import (
+from solvers.independent import turnaround_reference as ref
+from solvers.tasks.speed_limit import (
     check_window,
     independent_peak,
     sample_grid,
@@ -28,7 +28,7 @@ from solvers.speed_limit import (
     speed_peak,
     supported_window,
 )
-from solvers.turnaround import reference_curve, turnaround_trajectory
+from solvers.tasks.turnaround import reference_curve, turnaround_trajectory
 
 DRAGON = Dragon()
 LINKS = np.asarray(DRAGON.link_lengths)

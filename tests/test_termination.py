@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from formulation.dragon import Dragon
-from solvers import rectangles, reference
-from solvers.coiling import reachable_time
-from solvers.termination import NoContactError, termination
+from solvers.independent import rectangles, reference
+from solvers.tasks.coiling import reachable_time
+from solvers.tasks.termination import NoContactError, termination
 
 AGREEMENT = 1e-6  # s, NLP time vs the certificate's bracket
 CONTACT = 1e-9  # m, exact signed distance of the touching pair at the NLP's time

@@ -11,12 +11,12 @@ from hypothesis import strategies as st
 
 from formulation.dragon import Dragon
 from formulation.paths import ArchimedeanSpiral
-from solvers import reference
-from solvers.coiling import coiling_trajectory, reachable_time
-from solvers.ipopt import IpoptSettings, SolveError
-from solvers.path_eval import PathEvaluator
-from solvers.roots import WrongRootError, check_nearest_roots
-from solvers.trajectory import TrajectorySolver
+from solvers.independent import reference
+from solvers.numerics.ipopt import IpoptSettings, SolveError
+from solvers.numerics.path_eval import PathEvaluator
+from solvers.numerics.roots import WrongRootError, check_nearest_roots
+from solvers.numerics.trajectory import TrajectorySolver
+from solvers.tasks.coiling import coiling_trajectory, reachable_time
 
 DRAGON = Dragon()
 POSITION_TOL = 1e-9  # m

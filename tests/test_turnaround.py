@@ -2,7 +2,7 @@
 
 The closed-form construction (``formulation.turnaround``) is checked against
 the geometry it promises (tangency, radii, disc) and against the independent
-numerical construction of ``solvers.turnaround_reference``; the one-NLP motion
+numerical construction of ``solvers.independent.turnaround_reference``; the one-NLP motion
 against that module's handle-by-handle solver, rigid-bench speeds and finite
 differences.
 """
@@ -28,9 +28,9 @@ from formulation.turnaround import (
     s_curve_length,
     spiral_polar_angle,
 )
-from solvers import turnaround_reference as ref
-from solvers.path_eval import PathEvaluator
-from solvers.turnaround import reference_curve, supported_times, turnaround_trajectory
+from solvers.independent import turnaround_reference as ref
+from solvers.numerics.path_eval import PathEvaluator
+from solvers.tasks.turnaround import reference_curve, supported_times, turnaround_trajectory
 
 DRAGON = Dragon()
 LINKS = np.asarray(DRAGON.link_lengths)
@@ -361,7 +361,7 @@ def test_run_writes_every_file(tmp_path):
 
 def test_shortest_entry_binds_the_head_link_by_the_independent_construction():
     """Entering further in: the independent construction's smaller arc is half the head link."""
-    from solvers.turnaround import FIT_MARGIN, shortest_entry
+    from solvers.tasks.turnaround import FIT_MARGIN, shortest_entry
 
     dragon = Dragon()
     geometry = shortest_entry(1.7, 4.5, 2.0, dragon)
@@ -375,7 +375,7 @@ def test_shortest_entry_binds_the_head_link_by_the_independent_construction():
 @pytest.mark.parametrize("ratio", [0.5, 1.0])
 def test_shortest_entry_keeps_the_smaller_arc_wide_enough(ratio):
     """Below ratio 1 the first arc is the smaller one; it is the one that binds."""
-    from solvers.turnaround import FIT_MARGIN, shortest_entry
+    from solvers.tasks.turnaround import FIT_MARGIN, shortest_entry
 
     geometry = shortest_entry(1.7, 4.5, ratio, DRAGON)
     curve = ref.construct_s_curve(1.7, 4.5, ratio, geometry.entry_theta)
@@ -386,7 +386,7 @@ def test_shortest_entry_keeps_the_smaller_arc_wide_enough(ratio):
 def test_shape_nlp_finds_the_closed_form_shortest_entry():
     """The NLP over the entry angle (with non-overlap rows) lands on the arc-fit optimum."""
     from formulation.turnaround_shape import shape_parameters
-    from solvers.shortest_turnaround import shortest_turnaround
+    from solvers.tasks.shortest_turnaround import shortest_turnaround
 
     theta = ca.SX.sym("theta")
     q = ca.Function("q", [theta], [shape_parameters(PITCH, theta, RATIO)])

@@ -17,7 +17,7 @@ import numpy as np
 import openpyxl
 
 from formulation.dragon import Dragon
-from solvers import reference
+from solvers.independent import reference
 
 
 def main(out: Path) -> None:

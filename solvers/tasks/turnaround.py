@@ -1,7 +1,7 @@
 """Turning around (Task 4): the whole motion on in-spiral, S-curve and out-spiral.
 
-This is the turnaround front-end of :class:`solvers.trajectory.TrajectorySolver`,
-as ``solvers.coiling`` is the spiral one: it turns contest-style inputs (pitch,
+This is the turnaround front-end of :class:`solvers.numerics.trajectory.TrajectorySolver`,
+as ``solvers.tasks.coiling`` is the spiral one: it turns contest-style inputs (pitch,
 disc radius, arc ratio, head speed, times) into a :class:`TurnaroundPath` and
 the solver's inputs, refuses inputs the model cannot honour, and keeps one
 built solver per (dragon, number of times): the geometry is a parameter of
@@ -10,7 +10,7 @@ the NLP, so another pitch, disc or ratio needs no rebuild.
 The path parameter is the arc length behind the entry point, so the head
 equation is simply u_0 = -v t (head_start = 0: the head reaches the entry at
 t = 0). :func:`verify_turnaround` checks a trajectory against the independent
-numpy solver in ``solvers.turnaround_reference``.
+numpy solver in ``solvers.independent.turnaround_reference``.
 """
 
 from __future__ import annotations
@@ -32,10 +32,10 @@ from formulation.turnaround import (
     require_positive,
     s_curve,
 )
-from solvers import turnaround_reference as reference
-from solvers.path_eval import PathEvaluator
-from solvers.trajectory import Trajectory, TrajectorySolver
-from solvers.verification import Agreement, compare
+from solvers.independent import turnaround_reference as reference
+from solvers.numerics.path_eval import PathEvaluator
+from solvers.numerics.trajectory import Trajectory, TrajectorySolver
+from solvers.numerics.verification import Agreement, compare
 
 GUESS_SECANT_STEPS = 8
 """Secant steps per link in the initial guess: from the chord-corrected start they reach
@@ -77,7 +77,7 @@ def check_dragon_fits(geometry: TurnaroundGeometry, dragon: Dragon = CONTEST_DRA
       chord of either arc. With smaller arcs (a disc too small for the ratio)
       the distance behind a handle on the S-curve need not grow monotonically
       along the path: the guess and the nearest-root check of
-      :func:`solvers.roots.check_nearest_roots` are then not safe (with the
+      :func:`solvers.numerics.roots.check_nearest_roots` are then not safe (with the
       contest's dragon and disc, r2 = 1.35 m already gives a wrong guess), though
       the independent solver still finds the nearest root. The contest's
       r2 = 1.5027 m passes with 5 % to spare.
@@ -185,7 +185,7 @@ def turnaround_trajectory(
 def secant_chain_guess_function(path: Path, dragon: Dragon) -> ca.Function:
     """``guess(u_head, q) -> u``, the chain behind each head parameter to rounding level.
 
-    Like :func:`solvers.initial_guess.chain_guess_function` it steps from each
+    Like :func:`solvers.numerics.initial_guess.chain_guess_function` it steps from each
     handle to the next by one link, but it solves the link's chord equation
     chord(step) = link to convergence: one chord correction (u is an arc
     length, so step = link is the chord-equals-arc start), then

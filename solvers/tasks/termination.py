@@ -2,7 +2,7 @@
 
 The run has three parts that check each other:
 
-1. The certificate (:mod:`solvers.certificate`, plain numpy, exact rectangle
+1. The certificate (:mod:`solvers.independent.certificate`, plain numpy, exact rectangle
    test, no CasADi) walks the motion from ``t_start`` and certifies (under its
    rate-regularity assumption, checked at every refinement midpoint) that no two
    non-adjacent benches touch before a time t_lo, and that a pair overlaps at
@@ -32,11 +32,11 @@ from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.grazing import Contact
 from formulation.paths import ArchimedeanSpiral
 from formulation.termination import termination_nlp
-from solvers import certificate as cert
-from solvers import rectangles
-from solvers.coiling import coiling_trajectory, reachable_time
-from solvers.ipopt import IpoptProblem, IpoptSettings
-from solvers.trajectory import Trajectory
+from solvers.independent import certificate as cert
+from solvers.independent import rectangles
+from solvers.numerics.ipopt import IpoptProblem, IpoptSettings
+from solvers.numerics.trajectory import Trajectory
+from solvers.tasks.coiling import coiling_trajectory, reachable_time
 
 AGREEMENT_TOL = 1e-6
 """Largest accepted |t_NLP - t_certificate| (s)."""
@@ -118,7 +118,7 @@ def termination(
     Parameters
     ----------
     pitch, start_turn, head_speed, dragon
-        As for :func:`solvers.coiling.coiling_trajectory`.
+        As for :func:`solvers.tasks.coiling.coiling_trajectory`.
     t_start
         Where the examination starts (s), >= 0; the benches must be apart then.
 

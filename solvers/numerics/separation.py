@@ -4,7 +4,7 @@ Maximising the demanded margin delta subject to ``formulation.benches.separation
 gives the signed distance of the two rectangles (the support-function form,
 see that module). This is how the termination NLP sees a pair, so solving it
 for many random pairs and comparing with the exact polygon test
-(:mod:`solvers.rectangles`) checks the constraint itself.
+(:mod:`solvers.independent.rectangles`) checks the constraint itself.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 
 from formulation.benches import separation
-from solvers.ipopt import IpoptProblem, IpoptSettings
+from solvers.numerics.ipopt import IpoptProblem, IpoptSettings
 
 ANGLES = np.linspace(0.0, 2 * np.pi, 360, endpoint=False)
 """Directions tried for the start; Ipopt refines the best one."""

@@ -5,13 +5,13 @@ no CasADi, and nothing from ``formulation/`` but the :class:`Dragon` value. It
 is generic over the motion: a callable ``motion(times) -> (x, y, vx, vy)`` gives
 the positions (m) and velocities (m/s) of all handles, each of shape
 ``(n_handles, len(times))``; :func:`spiral_motion` builds one for coiling in
-along an Archimedean spiral from :mod:`solvers.reference`.
+along an Archimedean spiral from :mod:`solvers.independent.reference`.
 
 What is certified
 -----------------
 Every pair of non-adjacent benches (i, j), j >= i + 2, is considered (adjacent
 benches share a handle and overlap at the pin by design). Let g(t) be the
-signed distance of a pair (:func:`solvers.rectangles.signed_distance`). The
+signed distance of a pair (:func:`solvers.independent.rectangles.signed_distance`). The
 result is either
 
 * no contact: g(t) > 0 for every pair and every t in [t_start, t_end], with a
@@ -31,7 +31,7 @@ good enough:
   two handles; the holes sit symmetrically) and rho its half diagonal, the
   radius of the circumscribed circle. Every bench point lies within rho of c.
 * separating axes, for pairs whose circle bound is below ``near_gap``: the value
-  s of :func:`solvers.rectangles.separating_axis_gap`, the best margin over the
+  s of :func:`solvers.independent.rectangles.separating_axis_gap`, the best margin over the
   eight edge normals. It is <= g always and equal to g whenever s <= 0, so a
   contact (g <= 0) is never missed and is measured exactly.
 * the exact signed distance, for pairs with s below ``exact_below`` or below the
@@ -147,8 +147,8 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from formulation.dragon import Dragon
-from solvers import reference
-from solvers.rectangles import (
+from solvers.independent import reference
+from solvers.independent.rectangles import (
     RectangleFrames,
     bench_corners,
     separating_axis_gap,
@@ -177,7 +177,7 @@ circle bound's rate, the rigid rate bounds the rate of l (see the module docstri
 # motion
 # --------------------------------------------------------------------------- #
 def spiral_motion(pitch: float, head_speed: float, theta_start: float, dragon: Dragon) -> Motion:
-    """Coiling in along the spiral r = b theta (b = pitch / 2 pi), by :mod:`solvers.reference`.
+    """Coiling in along the spiral r = b theta (b = pitch / 2 pi), by the reference solver.
 
     Parameters
     ----------
@@ -195,7 +195,7 @@ def spiral_motion(pitch: float, head_speed: float, theta_start: float, dragon: D
     Motion
         ``motion(times) -> (x, y, vx, vy)``. Every handle moves along the
         spiral: its velocity is its speed (the rigid-bench rule of
-        :func:`solvers.reference.rigid_bench_speeds`) times the unit tangent
+        :func:`solvers.independent.reference.rigid_bench_speeds`) times the unit tangent
         dp/dtheta / |dp/dtheta|, dp/dtheta = b (cos t - t sin t, sin t + t cos t),
         in the direction of decreasing theta, except behind a link whose rigidity
         condition thetadot_k (T_k . u) = thetadot_{k+1} (T_{k+1} . u) has factors
@@ -241,7 +241,7 @@ class Certificate:
     corner, edge : tuple of int or None
         Witness (bench, corner index) and (bench, edge index) of the contact,
         from the exact signed distance at t_lo (at t_hi if the pair already
-        overlaps at t_lo); names in ``solvers.rectangles.CORNER_NAMES`` and
+        overlaps at t_lo); names in ``solvers.independent.rectangles.CORNER_NAMES`` and
         ``EDGE_NAMES``.
     gap_lo, gap_hi : float or None
         Exact signed distance of ``pair`` at t_lo and at t_hi (m).

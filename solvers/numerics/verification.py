@@ -1,6 +1,6 @@
 """Run-time cross-checks of the NLP against the independent reference solver.
 
-``solvers.reference`` is plain numpy and shares no code with the CasADi model:
+``solvers.independent.reference`` is plain numpy and shares no code with the CasADi model:
 it solves the chain handle by handle and gets speeds from the rigid-bench rule.
 Every trajectory the project reports is compared with it here, and a
 disagreement above the tolerance stops the run.
@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from formulation.dragon import Dragon
-from solvers import reference
-from solvers.trajectory import Trajectory
+from solvers.independent import reference
+from solvers.numerics.trajectory import Trajectory
 
 POSITION_TOL = 1e-9
 """Largest accepted disagreement of a handle position (m)."""

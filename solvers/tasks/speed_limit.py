@@ -31,7 +31,7 @@ head speed v the same passage takes the times divided by v.
 
 How rho* is found
 -----------------
-1. **Scan.** One :func:`solvers.turnaround.turnaround_trajectory` call on a
+1. **Scan.** One :func:`solvers.tasks.turnaround.turnaround_trajectory` call on a
    grid over the window (:data:`SCAN_STEP`) gives every handle's rho. A
    local Lipschitz bound (:func:`possible_intervals`) keeps the grid
    intervals that could hold a value above the best sample; they form the
@@ -57,12 +57,12 @@ How rho* is found
 Independent check (no CasADi)
 -----------------------------
 :func:`independent_peak` repeats the search with the handle-by-handle numpy
-solver of ``solvers.turnaround_reference``: its own dense scan of the whole
+solver of ``solvers.independent.turnaround_reference``: its own dense scan of the whole
 window (:data:`REFERENCE_STEP`), rigid-bench speeds, and a zoom refinement
 (each level samples the neighbours of the best sample ten times more
 densely) down to :data:`ZOOM_RESOLUTION`; central finite differences of the
 positions check the peak speed once more. :func:`speed_limit` raises
-:class:`solvers.verification.VerificationError` if the two max head speeds
+:class:`solvers.numerics.verification.VerificationError` if the two max head speeds
 differ by more than :data:`AGREEMENT_TOL`.
 """
 
@@ -80,11 +80,11 @@ import numpy as np
 from formulation.chain import SliceLayout, chain_function, chain_jacobian_function
 from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.turnaround import TurnaroundGeometry, TurnaroundPath, require_positive, s_curve
-from solvers import turnaround_reference as reference
-from solvers.ipopt import IpoptProblem, IpoptSettings, SolveError
-from solvers.trajectory import Trajectory
-from solvers.turnaround import reference_curve, supported_times, turnaround_trajectory
-from solvers.verification import POSITION_TOL, SPEED_TOL, VerificationError
+from solvers.independent import turnaround_reference as reference
+from solvers.numerics.ipopt import IpoptProblem, IpoptSettings, SolveError
+from solvers.numerics.trajectory import Trajectory
+from solvers.numerics.verification import POSITION_TOL, SPEED_TOL, VerificationError
+from solvers.tasks.turnaround import reference_curve, supported_times, turnaround_trajectory
 
 WINDOW_START = -100.0
 """Default start of the window (s at 1 m/s): the head 100 m out on the in-spiral. Before
@@ -162,7 +162,7 @@ def check_window(window: Sequence[float], dragon: Dragon = CONTEST_DRAGON) -> tu
     """``window`` as ``(start, end)`` in s at 1 m/s, or a ``ValueError`` naming the range.
 
     Both ends must be finite, start < end, and both inside
-    :func:`solvers.turnaround.supported_times` at 1 m/s. An end past the last
+    :func:`solvers.tasks.turnaround.supported_times` at 1 m/s. An end past the last
     supported moment by rounding only (369.16 for 369.15999999999997) is
     moved onto it.
     """
@@ -720,7 +720,7 @@ def speed_peak(
     ------
     ValueError
         For a bad window, step or handle.
-    solvers.ipopt.SolveError
+    solvers.numerics.ipopt.SolveError
         If an NLP fails.
     RuntimeError
         If the best candidate lies at the end of the bracket (the scan missed
@@ -1032,7 +1032,7 @@ def speed_limit(
     ------
     ValueError
         For a bad input; the message names it and its range.
-    solvers.ipopt.SolveError
+    solvers.numerics.ipopt.SolveError
         If an NLP fails.
     VerificationError
         If the independent max head speed differs by more than

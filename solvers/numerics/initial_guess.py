@@ -19,7 +19,7 @@ import numpy as np
 
 from formulation.dragon import Dragon
 from formulation.paths import Path, path_function
-from solvers.path_eval import PathEvaluator
+from solvers.numerics.path_eval import PathEvaluator
 
 CHORD_CORRECTIONS = 3
 HEAD_NEWTON_STEPS = 60

@@ -4,7 +4,7 @@ The NLP (:mod:`formulation.turnaround_shape`) makes the entry angle a decision
 variable: minimise the S-curve's length subject to the dragon's chain at the
 moment of the contest curve's nearest miss, a separating line for every pair
 of benches within ``NEAR_GAP`` then, and the head's bench fitting both arcs.
-Its answer is checked against :func:`solvers.turnaround.shortest_entry` (the
+Its answer is checked against :func:`solvers.tasks.turnaround.shortest_entry` (the
 same optimum from the closed form by Brent's method on the arc-fit
 constraint), and the whole motion along it by the exact certificate (the
 non-overlap condition at every moment, not only the one in the NLP).
@@ -20,9 +20,9 @@ import numpy as np
 from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.turnaround import TurnaroundPath, s_curve
 from formulation.turnaround_shape import shortest_turnaround_nlp
-from solvers.ipopt import IpoptProblem, IpoptSettings
-from solvers.termination import separating_margins
-from solvers.turnaround import FIT_MARGIN, shortest_entry, turnaround_trajectory
+from solvers.numerics.ipopt import IpoptProblem, IpoptSettings
+from solvers.tasks.termination import separating_margins
+from solvers.tasks.turnaround import FIT_MARGIN, shortest_entry, turnaround_trajectory
 
 NEAR_GAP = 0.5
 """Pairs closer than this (m) at the chosen moment get a separating line in the NLP."""

@@ -1,6 +1,6 @@
 """Coiling in along an Archimedean spiral: Task 1's motion with its input checks.
 
-This is the spiral front-end of :class:`solvers.trajectory.TrajectorySolver`:
+This is the spiral front-end of :class:`solvers.numerics.trajectory.TrajectorySolver`:
 it turns contest-style inputs (pitch, start turn, head speed, times) into the
 solver's, refuses inputs the model cannot honour, and keeps one built solver
 per (dragon, number of times), since the pitch is a parameter of the NLP.
@@ -15,8 +15,8 @@ import numpy as np
 
 from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.paths import ArchimedeanSpiral
-from solvers.path_eval import PathEvaluator
-from solvers.trajectory import Trajectory, TrajectorySolver
+from solvers.numerics.path_eval import PathEvaluator
+from solvers.numerics.trajectory import Trajectory, TrajectorySolver
 
 MAX_PITCH = 100.0
 """Largest pitch (m) accepted: beyond it the dragon is a few turns of a huge spiral and

@@ -13,7 +13,7 @@ both Jacobians exact from CasADi. The velocity of handle k is p'(u_k) du_k/dt.
 The rigid-bench rule (equal velocity components along each bench at its two
 handles) is then evaluated on these velocities: a consistency check of the
 derivatives (it follows from the same link equations); the independent check
-of the speeds is the reference solver (``solvers.verification``).
+of the speeds is the reference solver (``solvers.numerics.verification``).
 """
 
 from __future__ import annotations
@@ -28,10 +28,10 @@ import scipy.sparse.linalg as spla
 from formulation.dragon import Dragon
 from formulation.paths import Path
 from formulation.trajectory import trajectory_nlp
-from solvers.initial_guess import chain_guess, chain_guess_function, head_parameters
-from solvers.ipopt import IpoptProblem, IpoptSettings, SolveError
-from solvers.path_eval import PathEvaluator
-from solvers.roots import check_nearest_roots
+from solvers.numerics.initial_guess import chain_guess, chain_guess_function, head_parameters
+from solvers.numerics.ipopt import IpoptProblem, IpoptSettings, SolveError
+from solvers.numerics.path_eval import PathEvaluator
+from solvers.numerics.roots import check_nearest_roots
 
 RIGID_BENCH_TOL = 1e-9
 """Largest accepted |(v_k - v_{k+1}) . e_k| in m/s (e_k: unit vector along bench k)."""

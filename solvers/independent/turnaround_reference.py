@@ -4,7 +4,7 @@ A second implementation of the whole Task 4 model, used to check the CasADi
 one. It shares no code with ``formulation``: its own construction of the
 S-curve (with ``scipy.optimize.brentq``), its own point and tangent functions,
 its own handle-by-handle chain solver and its own speeds. From the Task 1
-reference solver (``solvers.reference``, plain numpy as well) it takes the
+reference solver (``solvers.independent.reference``, plain numpy as well) it takes the
 spiral's arc length and points.
 
 The path
@@ -60,8 +60,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from solvers import reference as spiral
-from solvers.reference import check_positive_scalar
+from solvers.independent import reference as spiral
+from solvers.independent.reference import check_positive_scalar
 
 __all__ = [
     "SCurve",

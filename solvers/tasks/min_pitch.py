@@ -8,7 +8,7 @@ moment counts), and the worst moment need not be the last one.
 Three methods, each checking the others:
 
 * a **sweep** over pitches, each certified by the exact certificate
-  (:mod:`solvers.certificate`): feasible or not, the nearest miss, the contact;
+  (:mod:`solvers.independent.certificate`): feasible or not, the nearest miss, the contact;
   it brackets the answer and shows whether feasibility is monotone;
 * the **grazing NLP** (:mod:`formulation.grazing`), pitch as a decision
   variable: at the smallest feasible pitch the binding pair's gap has a
@@ -34,12 +34,12 @@ import numpy as np
 from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.grazing import Contact, grazing_nlp
 from formulation.paths import ArchimedeanSpiral
-from solvers import certificate as cert
-from solvers import rectangles
-from solvers.coiling import MAX_HEAD_SPEED, coiling_trajectory
-from solvers.ipopt import IpoptProblem, IpoptSettings
-from solvers.path_eval import PathEvaluator
-from solvers.termination import candidate_pairs, witness
+from solvers.independent import certificate as cert
+from solvers.independent import rectangles
+from solvers.numerics.ipopt import IpoptProblem, IpoptSettings
+from solvers.numerics.path_eval import PathEvaluator
+from solvers.tasks.coiling import MAX_HEAD_SPEED, coiling_trajectory
+from solvers.tasks.termination import candidate_pairs, witness
 
 PITCH_TOL = 1e-6
 """Certificates at answer +- this (m) must say feasible / infeasible."""

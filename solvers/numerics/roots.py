@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from formulation.dragon import Dragon
-from solvers.path_eval import PathEvaluator
+from solvers.numerics.path_eval import PathEvaluator
 
 SAMPLES_PER_LINK = 4
 
