@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -18,54 +17,50 @@ import numpy as np
 from experiments.atomic import atomic_write_json
 from experiments.figures import contact_figure, gap_history_figure, plt, save_figure
 from experiments.progress import Progress
-from experiments.tables import CONTEST_TABLE_HANDLES, write_table
+from experiments.tables import table_handles, write_table
+from experiments.tasks import BY_NAME
 from experiments.xlsx import template_path, write_snapshot_workbook
-from formulation.dragon import Dragon
+from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.paths import ArchimedeanSpiral
 from solvers.independent import rectangles
 from solvers.independent.certificate import spiral_motion
 from solvers.numerics.path_eval import PathEvaluator
-from solvers.numerics.verification import verify_coiling
-from solvers.tasks.coiling import reachable_time
-from solvers.tasks.termination import Termination, termination
+from solvers.scenario import CoilingScenario
+from solvers.tasks.termination import Termination
 
 
-@dataclass(frozen=True)
-class TerminationSettings:
-    """Parameters of Task 2 (as for Task 1, without a time grid)."""
+def run(
+    scenario: CoilingScenario, settings: None, out: Path, progress: Progress | None = None
+) -> dict:
+    """Compute Task 2 and write its files into ``out``; return the summary.
 
-    pitch: float = 0.55
-    head_speed: float = 1.0
-    start_turn: float = 16.0
-
-
-def run(settings: TerminationSettings, out: Path, progress: Progress | None = None) -> dict:
-    """Compute Task 2 and write its files into ``out``; return the summary."""
+    ``settings`` is None: Task 2 has no settings beyond its scenario.
+    """
     progress = progress or Progress("q2", stream=None)
     out = Path(out)
-    dragon = Dragon()
-    with progress.step("certifying the motion and solving the termination NLP"):
-        found = termination(settings.pitch, settings.start_turn, settings.head_speed, dragon)
+    dragon = scenario.dragon
+    with progress.step("certifying the motion, solving the termination NLP, checking the dragon"):
+        checked = scenario.termination()
+    found = checked.answer
     at = found.trajectory
-    with progress.step("checking the dragon at that moment against the independent solver"):
-        agreement = verify_coiling(
-            at, settings.pitch, settings.start_turn, settings.head_speed, dragon
-        )
+    contest_dragon = dragon == CONTEST_DRAGON
     with progress.step("writing result2.xlsx and the 7-handle table"):
-        write_snapshot_workbook(
-            template_path("result2.xlsx"),
-            out / "result2.xlsx",
-            at.x[:, 0],
-            at.y[:, 0],
-            at.speed[:, 0],
-        )
+        if contest_dragon:
+            write_snapshot_workbook(
+                template_path("result2.xlsx"),
+                out / "result2.xlsx",
+                at.x[:, 0],
+                at.y[:, 0],
+                at.speed[:, 0],
+            )
         for suffix in (".md", ".csv"):
             write_table(out / f"q2_table{suffix}", at.times, at.x, at.y, at.speed)
     with progress.step("drawing q2_contact.png, q2_gap.png and q2_pairs.png"):
-        _figures(found, settings, dragon, out)
+        _figures(found, scenario, out)
     summary = {
         "task": "q2",
-        "parameters": asdict(settings),
+        "scenario": BY_NAME["q2"].section(scenario, settings),
+        "verified": checked.verified,
         "termination_time": found.time,
         "contact": {
             "benches": list(found.pair),
@@ -84,22 +79,28 @@ def run(settings: TerminationSettings, out: Path, progress: Progress | None = No
         },
         "nlp": {**found.nlp, "bracket_s": list(found.bracket)},
         "nlp_minus_certificate_s": found.time - found.certificate.t_hi,
-        "independent_solver_disagreement": agreement.as_dict(),
+        "independent_solver_disagreement": {
+            k: v for k, v in checked.checks.items() if k in ("position_m", "speed_m_per_s")
+        },
         "solver": {
             "status": at.status,
             "max_link_residual_m": at.link_residual,
             "max_head_residual_m": at.head_residual,
         },
-        "table_handles": list(CONTEST_TABLE_HANDLES),
+        "table_handles": list(table_handles(scenario.dragon.n_handles)),
+        "result2_xlsx": "result2.xlsx"
+        if contest_dragon
+        else "not written: the template holds the contest's dragon only",
         "seconds": {"termination": found.seconds, "steps": dict(progress.seconds)},
     }
     atomic_write_json(out / "q2.json", summary)
     return summary
 
 
-def _figures(found: Termination, settings: TerminationSettings, dragon: Dragon, out: Path) -> None:
+def _figures(found: Termination, scenario: CoilingScenario, out: Path) -> None:
     at = found.trajectory
-    spiral = ArchimedeanSpiral(settings.pitch)
+    dragon = scenario.dragon
+    spiral = ArchimedeanSpiral(scenario.pitch)
     angle = np.linspace(0, float(at.u.max()) + 2 * math.pi, 6000)
     path_xy = PathEvaluator(spiral, spiral.params).points(angle)
     corners = rectangles.bench_corners(at.x[:, 0], at.y[:, 0], dragon)
@@ -119,10 +120,10 @@ def _figures(found: Termination, settings: TerminationSettings, dragon: Dragon, 
     save_figure(fig, out / "q2_contact.png")
     history = found.certificate
     motion = spiral_motion(
-        settings.pitch, settings.head_speed, 2 * math.pi * settings.start_turn, dragon
+        scenario.pitch, scenario.head_speed, 2 * math.pi * scenario.start_turn, dragon
     )
-    latest = reachable_time(dragon, settings.pitch, settings.start_turn, settings.head_speed)
-    window = (max(0.0, found.time - 15.0 / settings.head_speed), latest)
+    latest = scenario.reachable_time()
+    window = (max(0.0, found.time - 15.0 / scenario.head_speed), latest)
     after = np.linspace(found.time, latest, 300)
     fig = gap_history_figure(
         np.asarray(history.history_times),
@@ -192,4 +193,4 @@ def _frames(frames: rectangles.RectangleFrames, benches: np.ndarray) -> rectangl
 
 
 if __name__ == "__main__":
-    sys.exit(run(TerminationSettings(), Path("results"), Progress("q2")) and 0)
+    sys.exit(run(CoilingScenario(), None, Path("results"), Progress("q2")) and 0)

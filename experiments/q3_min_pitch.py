@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,102 +19,42 @@ from experiments.atomic import atomic_write_json
 from experiments.figures import contact_figure, plt, save_figure
 from experiments.progress import Progress
 from experiments.q2_termination import smallest_gaps
-from formulation.dragon import Dragon
+from experiments.tasks import BY_NAME
 from formulation.paths import ArchimedeanSpiral
 from solvers.independent import rectangles
 from solvers.independent.certificate import spiral_motion
 from solvers.numerics.path_eval import PathEvaluator
-from solvers.tasks.coiling import coiling_trajectory
-from solvers.tasks.min_pitch import Approach, MinPitch, approach_end, min_pitch
+from solvers.scenario import CoilingScenario, PitchSearch
+from solvers.tasks.min_pitch import Approach, MinPitch, approach_end
 
 
-@dataclass(frozen=True)
-class MinPitchSettings:
-    """Parameters of Task 3.
+def run(
+    scenario: CoilingScenario, search: PitchSearch, out: Path, progress: Progress | None = None
+) -> dict:
+    """Compute Task 3 and write its files into ``out``; return the summary.
 
-    Attributes
-    ----------
-    radius
-        Radius of the turnaround disc (m).
-    head_speed
-        Head speed (m/s); the answer does not depend on it.
-    start_turn
-        Turn on which the head starts.
-    sweep_from, sweep_to, sweep_step
-        The pitches swept (m).
-    bisect
-        Also bisect the sweep's bracket with the certificate alone and compare.
-    n_benches, head_length, body_length, width, hole_offset
-        The dragon (m); the tail bench is as long as a body bench.
+    The scenario's pitch is the unknown; its dragon, start turn and head
+    speed are used, and ``search`` gives the disc and the swept pitches.
     """
-
-    radius: float = 4.5
-    head_speed: float = 1.0
-    start_turn: float = 16.0
-    sweep_from: float = 0.30
-    sweep_to: float = 0.60
-    sweep_step: float = 0.01
-    bisect: bool = True
-    n_benches: int = 223
-    head_length: float = 3.41
-    body_length: float = 2.20
-    width: float = 0.30
-    hole_offset: float = 0.275
-
-    def dragon(self) -> Dragon:
-        """The dragon these settings describe (the tail as long as a body bench)."""
-        return Dragon(
-            n_benches=self.n_benches,
-            head_length=self.head_length,
-            body_length=self.body_length,
-            tail_length=self.body_length,
-            width=self.width,
-            hole_offset=self.hole_offset,
-        )
-
-    def pitches(self) -> np.ndarray:
-        """The swept pitches, validated."""
-        for name in ("sweep_from", "sweep_to", "sweep_step"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0 m, got {value!r}")
-        if self.sweep_to <= self.sweep_from:
-            raise ValueError(
-                f"sweep_to must be > sweep_from = {self.sweep_from} m, got {self.sweep_to!r}"
-            )
-        count = math.floor((self.sweep_to - self.sweep_from) / self.sweep_step + 1e-9) + 1
-        if not 3 <= count <= 400:
-            raise ValueError(
-                f"sweep_step must give 3..400 pitches between {self.sweep_from} and "
-                f"{self.sweep_to} m, got {self.sweep_step!r} ({count} pitches)"
-            )
-        return np.round(self.sweep_from + self.sweep_step * np.arange(count), 12)
-
-
-def run(settings: MinPitchSettings, out: Path, progress: Progress | None = None) -> dict:
-    """Compute Task 3 and write its files into ``out``; return the summary."""
     progress = progress or Progress("q3", stream=None)
     out = Path(out)
-    dragon = settings.dragon()
-    pitches = settings.pitches()
-    with progress.step(f"sweeping {pitches.size} pitches, solving the grazing NLP, certifying"):
-        found = min_pitch(
-            pitches,
-            settings.radius,
-            settings.start_turn,
-            settings.head_speed,
-            dragon,
-            report=lambda approach: progress.tick("." if approach.feasible else "x"),
-            bisect=settings.bisect,
+    dragon = scenario.dragon
+    with progress.step(
+        f"sweeping {search.pitches().size} pitches, solving the grazing NLP, certifying"
+    ):
+        checked = scenario.min_pitch(
+            search, report=lambda approach: progress.tick("." if approach.feasible else "x")
         )
+    found = checked.answer
     with progress.step("drawing q3_pitch_sweep.png, q3_contact.png and q3_approach.png"):
         save_figure(_sweep_figure(found), out / "q3_pitch_sweep.png")
-        save_figure(_contact_figure(found, settings, dragon), out / "q3_contact.png")
-        save_figure(_approach_figure(found, settings, dragon), out / "q3_approach.png")
+        save_figure(_contact_figure(found, scenario, search), out / "q3_contact.png")
+        save_figure(_approach_figure(found, scenario, search), out / "q3_approach.png")
     contact = found.contact
     summary = {
         "task": "q3",
-        "parameters": asdict(settings),
+        "scenario": BY_NAME["q3"].section(scenario, search),
+        "verified": checked.verified,
         "min_pitch": found.pitch,
         "binding_contact": {
             "benches": sorted([contact.corner_bench, contact.edge_bench]),
@@ -128,7 +67,8 @@ def run(settings: MinPitchSettings, out: Path, progress: Progress | None = None)
             "head_radius_m": found.head_radius,
             "head_polar_angle_rad": found.head_polar_angle,
             "at_the_disc_boundary": found.at_end,
-            "bench_numbering": "0 = the head bench, 1.. = body benches, 222 = the tail",
+            "bench_numbering": f"0 = the head bench, 1.. = body benches, "
+            f"{dragon.n_benches - 1} = the tail",
         },
         "evidence": {
             "bisection_bracket_m": list(found.bisection)
@@ -195,10 +135,9 @@ def _sweep_figure(found: MinPitch) -> plt.Figure:
     return fig
 
 
-def _contact_figure(found: MinPitch, settings: MinPitchSettings, dragon: Dragon) -> plt.Figure:
-    at = coiling_trajectory(
-        np.array([found.t]), found.pitch, settings.start_turn, settings.head_speed, dragon
-    )
+def _contact_figure(found: MinPitch, scenario: CoilingScenario, search: PitchSearch) -> plt.Figure:
+    dragon = scenario.dragon
+    at = scenario.at_pitch(found.pitch).motion(np.array([found.t]), verify=False).answer
     spiral = ArchimedeanSpiral(found.pitch)
     angle = np.linspace(0, float(at.u.max()) + 2 * math.pi, 6000)
     path_xy = PathEvaluator(spiral, spiral.params).points(angle)
@@ -215,23 +154,24 @@ def _contact_figure(found: MinPitch, settings: MinPitchSettings, dragon: Dragon)
         f"{rectangles.CORNER_NAMES[c.corner]} corner grazes bench {c.edge_bench}",
     )
     disc = np.linspace(0, 2 * np.pi, 400)
-    fig.axes[0].plot(settings.radius * np.cos(disc), settings.radius * np.sin(disc), "k:", lw=1)
+    fig.axes[0].plot(search.radius * np.cos(disc), search.radius * np.sin(disc), "k:", lw=1)
     return fig
 
 
-def _approach_figure(found: MinPitch, settings: MinPitchSettings, dragon: Dragon) -> plt.Figure:
+def _approach_figure(found: MinPitch, scenario: CoilingScenario, search: PitchSearch) -> plt.Figure:
     """Smallest gap over all pairs against the head's radius, the last 20 s of the approach."""
-    end = approach_end(found.pitch, settings.radius, settings.start_turn, settings.head_speed)
-    times = np.arange(max(0.0, end - 20.0 / settings.head_speed), end, 0.01 / settings.head_speed)
+    dragon, speed = scenario.dragon, scenario.head_speed
+    end = approach_end(found.pitch, search.radius, scenario.start_turn, speed)
+    times = np.arange(max(0.0, end - 20.0 / speed), end, 0.01 / speed)
     times = np.append(times, end)
-    theta0 = 2 * math.pi * settings.start_turn
-    motion = spiral_motion(found.pitch, settings.head_speed, theta0, dragon)
+    theta0 = 2 * math.pi * scenario.start_turn
+    motion = spiral_motion(found.pitch, speed, theta0, dragon)
     gaps = smallest_gaps(motion, dragon, times)
     x, y, _, _ = motion(times)
     fig, ax = plt.subplots(figsize=(8, 4.2))
     ax.plot(np.hypot(x[0], y[0]), 1000 * gaps, color="tab:blue", lw=1.0)
     ax.axhline(0.0, color="black", lw=0.6)
-    ax.axvline(settings.radius, color="black", ls=":", lw=0.8)
+    ax.axvline(search.radius, color="black", ls=":", lw=0.8)
     ax.axvline(found.head_radius, color="tab:red", ls="--", lw=0.8)
     ax.annotate(
         "grazing contact",
@@ -249,4 +189,4 @@ def _approach_figure(found: MinPitch, settings: MinPitchSettings, dragon: Dragon
 
 
 if __name__ == "__main__":
-    sys.exit(run(MinPitchSettings(), Path("results"), Progress("q3")) and 0)
+    sys.exit(run(CoilingScenario(), PitchSearch(), Path("results"), Progress("q3")) and 0)

@@ -15,7 +15,6 @@ further sections with no change to the existing ones.
 from __future__ import annotations
 
 import sys
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -24,19 +23,17 @@ import numpy as np
 from experiments.atomic import atomic_write_json
 from experiments.figures import save_figure
 from experiments.progress import Progress
-from experiments.tables import CONTEST_TABLE_HANDLES, write_table
+from experiments.tables import table_handles, write_table
+from experiments.tasks import BY_NAME
 from experiments.xlsx import template_path, write_motion_workbook
-from formulation.dragon import Dragon
+from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.turnaround import TurnaroundGeometry, TurnaroundPath, s_curve, s_curve_length
-from solvers.independent import turnaround_reference
-from solvers.independent.certificate import certify
+from solvers.independent.certificate import Certificate
 from solvers.numerics.path_eval import PathEvaluator
 from solvers.numerics.trajectory import Trajectory
-from solvers.tasks.shortest_turnaround import shortest_turnaround
+from solvers.scenario import Result, TurnaroundScenario
 from solvers.tasks.turnaround import (
     reference_curve,
-    turnaround_trajectory,
-    verify_turnaround,
 )
 
 CONTEST_TIMES = np.arange(-100.0, 101.0)
@@ -49,47 +46,32 @@ LENGTH_TOL = 1e-9
 """Lengths (m) closer than this count as equal in the shortening verdict."""
 
 
-@dataclass(frozen=True)
-class Q4Settings:
-    """Parameters of Task 4.
+def run(
+    scenario: TurnaroundScenario, settings: None, out: Path, progress: Progress | None = None
+) -> dict:
+    """Compute Task 4 and write its files into ``out``; return the summary.
 
-    Attributes
-    ----------
-    pitch
-        Pitch of the in-spiral (m); the out-spiral is its point reflection.
-    radius
-        Radius of the turnaround disc (m).
-    ratio
-        Radius of the first arc over that of the second.
-    head_speed
-        Speed of the head's front handle along the path (m/s).
+    ``settings`` is None: Task 4 has no settings beyond its scenario.
     """
-
-    pitch: float = 1.7
-    radius: float = 4.5
-    ratio: float = 2.0
-    head_speed: float = 1.0
-
-
-def run(settings: Q4Settings, out: Path, progress: Progress | None = None) -> dict:
-    """Compute Task 4 and write its files into ``out``; return the summary."""
     progress = progress or Progress("q4", stream=None)
     out = Path(out)
-    dragon = Dragon()
-    times = CONTEST_TIMES
-    with progress.step("constructing the S-curve"):
-        geometry = s_curve(settings.pitch, settings.radius, settings.ratio)
-    with progress.step("solving the motion as one NLP"):
-        motion = turnaround_trajectory(
-            times, settings.pitch, settings.radius, settings.ratio, settings.head_speed, dragon
-        )
-    with progress.step("checking against the independent solver"):
-        agreement = verify_turnaround(motion, geometry, settings.head_speed, dragon)
-    with progress.step("writing result4.xlsx"):
-        write_motion_workbook(
-            template_path("result4.xlsx"), out / "result4.xlsx", motion.x, motion.y, motion.speed
-        )
-    columns = np.searchsorted(times, TABLE_TIMES)
+    dragon = scenario.dragon
+    times = task_times(scenario)
+    geometry = scenario.geometry
+    with progress.step("solving the motion as one NLP and checking it against the numpy solver"):
+        checked = scenario.motion(times)
+    motion = checked.answer
+    contest_dragon = dragon == CONTEST_DRAGON and times.size == CONTEST_TIMES.size
+    if contest_dragon:
+        with progress.step("writing result4.xlsx"):
+            write_motion_workbook(
+                template_path("result4.xlsx"),
+                out / "result4.xlsx",
+                motion.x,
+                motion.y,
+                motion.speed,
+            )
+    columns = np.searchsorted(times, TABLE_TIMES[np.isin(TABLE_TIMES, times)])
     with progress.step("writing the 7-handle table"):
         for suffix in (".md", ".csv"):
             write_table(
@@ -103,51 +85,59 @@ def run(settings: Q4Settings, out: Path, progress: Progress | None = None) -> di
         save_figure(path_figure(geometry, motion, columns), out / "q4_path.png")
         save_figure(speeds_figure(motion), out / "q4_speeds.png")
     with progress.step("tabulating the S-curve's length against the ratio"):
-        shortening = shortening_section(settings, dragon)
+        shortening = shortening_section(scenario)
     with progress.step("certifying that no benches touch from -100 s to 100 s"):
-        clearance = min_gap_section(geometry, settings.head_speed, dragon, times)
+        window = (float(times[0]), float(times[-1]))
+        clearance = min_gap_section(scenario.clearance(window).answer, window)
     with progress.step("finding and certifying the shortest S-curve inside the disc"):
-        shortest = shortest_section(settings, dragon, times)
+        shortest = shortest_section(scenario.shortest(times=times))
     summary = {
         "task": "q4",
-        "parameters": asdict(settings),
+        "scenario": BY_NAME["q4"].section(scenario, settings),
+        "verified": checked.verified,
         "s_curve": geometry.as_dict(),
         "shortening": shortening,
         "motion": motion_section(motion, geometry, dragon),
         "solver": solver_section(motion),
-        "independent_solver_disagreement": agreement.as_dict(),
+        "independent_solver_disagreement": dict(checked.checks),
         "min_gap": clearance,
         "shortest_collision_free": {
             **shortest,
             "contest_max_handle_speed_m_per_s": float(motion.speed.max()),
         },
-        "table_handles": list(CONTEST_TABLE_HANDLES),
-        "result4_xlsx": "result4.xlsx",
+        "table_handles": list(table_handles(dragon.n_handles)),
+        "result4_xlsx": "result4.xlsx"
+        if contest_dragon
+        else "not written: the template holds the contest's dragon and -100 .. 100 s only",
         "seconds": {"solver": motion.seconds, "steps": dict(progress.seconds)},
     }
     atomic_write_json(out / "q4.json", summary)
     return summary
 
 
-def min_gap_section(
-    geometry: TurnaroundGeometry, head_speed: float, dragon: Dragon, times: np.ndarray
-) -> dict:
-    """The certified smallest gap between non-adjacent benches over ``times``' span.
+def task_times(scenario: TurnaroundScenario) -> np.ndarray:
+    """The contest's whole seconds -100 .. 100 that the model supports for this scenario.
 
-    The exact certificate of Task 2 runs on the independent solver's motion
-    along the composite path; a contact makes the run fail, since the
-    contest's turnaround is meant to be collision-free.
+    All of them for the contest's dragon at 1 m/s; a shorter dragon (or a faster
+    head) leaves the in-spiral's supported passage earlier
+    (:meth:`solvers.scenario.TurnaroundScenario.supported_times`), and the
+    grid ends there.
     """
-    motion = turnaround_reference.motion(reference_curve(geometry), dragon.link_lengths, head_speed)
-    # speeds kink where handles cross the joints: allow a wider rate margin than on the spiral
-    found = certify(motion, dragon, float(times[0]), float(times[-1]), rate_margin=1.0)
-    if found.contact:
-        raise RuntimeError(
-            f"benches {found.pair} touch at {found.t_hi:.6f} s during the turnaround "
-            f"(pitch {geometry.pitch} m, radius {geometry.radius} m, ratio {geometry.ratio})"
+    earliest, latest = scenario.supported_times()
+    grid = CONTEST_TIMES
+    times = grid[(grid >= earliest) & (grid <= latest)]
+    if times.size < 2 or times[0] > 0:
+        raise ValueError(
+            f"head_speed must leave the dragon on the path for part of -100 .. 100 s; "
+            f"this scenario supports only [{earliest:.6g}, {latest:.6g}] s"
         )
+    return times
+
+
+def min_gap_section(found: Certificate, window: tuple[float, float]) -> dict:
+    """The certified smallest gap between non-adjacent benches over ``window``, for ``q4.json``."""
     return {
-        "window_s": [float(times[0]), float(times[-1])],
+        "window_s": [float(window[0]), float(window[1])],
         "certified_min_gap_m": found.min_gap_bound,
         "nearest_miss": found.closest,
         "motion_evaluations": found.n_motion_calls,
@@ -155,7 +145,7 @@ def min_gap_section(
     }
 
 
-def shortest_section(settings: Q4Settings, dragon: Dragon, times: np.ndarray) -> dict:
+def shortest_section(shortest: Result) -> dict:
     """The shortest S-curve inside the disc, entered further in, certified collision-free.
 
     Entering the S-curve at a point of the in-spiral inside the disc shortens
@@ -163,26 +153,14 @@ def shortest_section(settings: Q4Settings, dragon: Dragon, times: np.ndarray) ->
     its chord: that is the binding constraint
     (:func:`solvers.tasks.turnaround.shortest_entry`, and the
     shape NLP of :mod:`solvers.tasks.shortest_turnaround` with the non-overlap
-    constraints, which must agree with it). The
-    motion along it is solved by the same NLP, checked by the independent
-    solver, and certified free of contacts by the exact test.
+    constraints, which must agree with it). The motion along it is solved by
+    the same NLP, checked by the independent solver, and certified free of
+    contacts by the exact test (:meth:`solvers.scenario.TurnaroundScenario.shortest`).
     """
-    by_nlp = shortest_turnaround(settings.pitch, settings.radius, settings.ratio, dragon=dragon)
-    geometry = s_curve(
-        settings.pitch, settings.radius, settings.ratio, by_nlp.closed_form_entry_theta
-    )
-    motion = turnaround_trajectory(
-        times,
-        settings.pitch,
-        settings.radius,
-        settings.ratio,
-        settings.head_speed,
-        dragon,
-        entry_theta=geometry.entry_theta,
-    )
-    agreement = verify_turnaround(motion, geometry, settings.head_speed, dragon)
-    clearance = min_gap_section(geometry, settings.head_speed, dragon, times)
-    contest = s_curve(settings.pitch, settings.radius, settings.ratio)
+    scenario, curve = shortest.scenario, shortest.answer
+    geometry, by_nlp, motion = curve.geometry, curve.shape_nlp, curve.motion
+    dragon = scenario.dragon
+    contest = scenario.geometry
     return {
         "s_curve": geometry.as_dict(),
         "entry_radius_m": geometry.b * geometry.entry_theta,
@@ -192,7 +170,9 @@ def shortest_section(settings: Q4Settings, dragon: Dragon, times: np.ndarray) ->
             f"the head's {float(dragon.link_lengths.max())} m link just fits as a chord of "
             f"the second arc (radius {geometry.arc2.radius:.6f} m); no benches touch"
         ),
-        "min_gap": clearance,
+        "min_gap": min_gap_section(
+            curve.clearance, (float(motion.times[0]), float(motion.times[-1]))
+        ),
         "shape_nlp": {
             "entry_polar_angle_rad": by_nlp.entry_theta,
             "length_m": by_nlp.length,
@@ -208,11 +188,13 @@ def shortest_section(settings: Q4Settings, dragon: Dragon, times: np.ndarray) ->
         },
         "max_handle_speed_m_per_s": float(motion.speed.max()),
         "contest_max_handle_speed_m_per_s": None,
-        "independent_solver_disagreement": agreement.as_dict(),
+        "independent_solver_disagreement": {
+            k: shortest.checks[k] for k in ("position_m", "speed_m_per_s")
+        },
     }
 
 
-def shortening_section(settings: Q4Settings, dragon: Dragon, ratios=LENGTH_RATIOS) -> dict:
+def shortening_section(scenario: TurnaroundScenario, ratios=LENGTH_RATIOS) -> dict:
     """The S-curve's length for several ratios, by both constructions, and the verdict.
 
     Each ratio is constructed twice: in closed form and by the independent
@@ -221,10 +203,10 @@ def shortening_section(settings: Q4Settings, dragon: Dragon, ratios=LENGTH_RATIO
     says whether the dragon could take that S-curve at all (both radii at least
     half the head's link, :func:`solvers.tasks.turnaround.check_dragon_fits`).
     """
-    longest = float(dragon.link_lengths.max())
+    longest = float(scenario.dragon.link_lengths.max())
     rows = []
     for ratio in ratios:
-        geometry = s_curve(settings.pitch, settings.radius, ratio)
+        geometry = s_curve(scenario.pitch, scenario.radius, ratio)
         rows.append(
             {
                 "ratio": ratio,
@@ -238,7 +220,7 @@ def shortening_section(settings: Q4Settings, dragon: Dragon, ratios=LENGTH_RATIO
             }
         )
     lengths = [row[key] for row in rows for key in ("length_m", "independent_length_m")]
-    formula = s_curve_length(settings.pitch, settings.radius)
+    formula = s_curve_length(scenario.pitch, scenario.radius)
     deviation = max(abs(v - formula) for v in lengths)
     return {
         "question": "Can the arcs be adjusted, keeping every tangency, so that the S-curve "
@@ -328,7 +310,9 @@ def path_figure(
         fontsize=9,
     )
     reach = 1.05 * float(np.max(np.hypot(motion.x[:, columns], motion.y[:, columns])))
-    for ax, j in zip(axes.flat[1:], columns, strict=True):
+    for ax in axes.flat[1 + len(columns) :]:
+        ax.set_axis_off()  # a shorter dragon's grid ends before 100 s
+    for ax, j in zip(axes.flat[1:], columns, strict=False):
         _draw_path(ax, geometry, pieces, legend=False)
         ax.plot(motion.x[:, j], motion.y[:, j], "-", color="tab:blue", lw=1.0)
         ax.plot(motion.x[0, j], motion.y[0, j], "o", color="tab:red", ms=5)
@@ -353,7 +337,7 @@ def _plain_label(k: int, n_handles: int) -> str:
     return f"body {k}"
 
 
-def speeds_figure(motion: Trajectory, handles=CONTEST_TABLE_HANDLES) -> plt.Figure:
+def speeds_figure(motion: Trajectory, handles: tuple[int, ...] | None = None) -> plt.Figure:
     """Speeds over time: the table's handles as curves, every handle as an image.
 
     The samples are the trajectory's times (every second). Once the head is
@@ -363,7 +347,7 @@ def speeds_figure(motion: Trajectory, handles=CONTEST_TABLE_HANDLES) -> plt.Figu
     """
     fig, (left, right) = plt.subplots(1, 2, figsize=(13, 4.8))
     n_handles = motion.speed.shape[0]
-    for k in handles:
+    for k in table_handles(n_handles) if handles is None else handles:
         left.plot(
             motion.times, motion.speed[k], ".-", lw=0.5, ms=3, label=_plain_label(k, n_handles)
         )
@@ -387,4 +371,4 @@ def speeds_figure(motion: Trajectory, handles=CONTEST_TABLE_HANDLES) -> plt.Figu
 
 
 if __name__ == "__main__":
-    sys.exit(run(Q4Settings(), Path("results"), Progress("q4")) and 0)
+    sys.exit(run(TurnaroundScenario(), None, Path("results"), Progress("q4")) and 0)

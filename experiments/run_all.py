@@ -7,47 +7,33 @@ tables, so it cannot disagree with them.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 from experiments.atomic import atomic_write_text
 from experiments.progress import Progress
-
-TASKS = (
-    ("q1", "experiments.q1_coiling", "CoilingSettings", "Task 1: coiling in"),
-    ("q2", "experiments.q2_termination", "TerminationSettings", "Task 2: termination moment"),
-    ("q3", "experiments.q3_min_pitch", "MinPitchSettings", "Task 3: smallest pitch"),
-    ("q4", "experiments.q4_turnaround", "Q4Settings", "Task 4: turnaround"),
-    ("q5", "experiments.q5_speed_limit", "SpeedLimitSettings", "Task 5: speed limit"),
-)
-"""(name, module with ``run``, its settings class, title), in the order they run."""
+from experiments.tasks import TASKS
+from formulation.dragon import CONTEST_DRAGON, Dragon
 
 
-@dataclass(frozen=True)
-class AllSettings:
-    """``bench-dragon all`` has no options of its own: every task uses the contest's values."""
+def run(dragon: Dragon, settings: None, out: Path, progress: Progress | None = None) -> dict:
+    """Run every task into ``out`` with ``dragon`` and write ``summary.md``; return the summaries.
 
-
-def available_tasks() -> list[tuple[str, object, type, str]]:
-    """Every task with its module and settings class (a missing script is an error)."""
-    found = []
-    for name, module_name, settings_name, title in TASKS:
-        module = importlib.import_module(module_name)
-        found.append((name, module, getattr(module, settings_name), title))
-    return found
-
-
-def run(settings: AllSettings, out: Path, progress: Progress | None = None) -> dict:
-    """Run every task into ``out`` and write ``summary.md``; return the summaries by task."""
+    Every task takes its contest scenario with this dragon in it; ``settings``
+    is None (``all`` has no settings of its own).
+    """
     out = Path(out)
     summaries = {}
-    for name, module, settings_class, _ in available_tasks():
-        task_progress = Progress(name, stream=progress.stream if progress else None)
-        summaries[name] = module.run(settings_class(), out, task_progress)
+    fields = dataclasses.asdict(dragon)
+    for task in TASKS:
+        scenario, task_settings = task.resolve(fields)
+        task_progress = Progress(task.name, stream=progress.stream if progress else None)
+        module = importlib.import_module(task.module)
+        summaries[task.name] = module.run(scenario, task_settings, out, task_progress)
         if progress is not None:
-            progress.seconds[name] = sum(task_progress.seconds.values())
+            progress.seconds[task.name] = sum(task_progress.seconds.values())
     from experiments import animate
 
     movie = Progress("animate", stream=progress.stream if progress else None)
@@ -62,7 +48,8 @@ def summary_markdown(summaries: dict, out: Path) -> str:
     answers = _answers(summaries)
     if answers:
         lines += ["| task | answer |", "| :--- | :--- |", *answers, ""]
-    for name, _, _, title in TASKS:
+    for task in TASKS:
+        name, title = task.name, task.title
         if name not in summaries:
             continue
         lines += [f"## {title}", ""]
@@ -102,4 +89,4 @@ def _answers(summaries: dict) -> list[str]:
 
 
 if __name__ == "__main__":
-    sys.exit(run(AllSettings(), Path("results"), Progress("all")) and 0)
+    sys.exit(run(CONTEST_DRAGON, None, Path("results"), Progress("all")) and 0)

@@ -37,6 +37,7 @@ __all__ = [
     "require_finite",
     "speed_label",
     "table_csv",
+    "table_handles",
     "table_grid",
     "table_markdown",
     "time_label",
@@ -48,6 +49,19 @@ CONTEST_N_HANDLES = 224
 
 CONTEST_TABLE_HANDLES: tuple[int, ...] = (0, 1, 51, 101, 151, 201, 223)
 """Handles of the contest table: head, body benches 1, 51, 101, 151, 201, tail rear."""
+
+
+def table_handles(n_handles: int) -> tuple[int, ...]:
+    """The contest table's handles that a dragon with ``n_handles`` handles has.
+
+    The head, the front handles of body benches 1, 51, 101, 151, 201 that
+    exist (a body bench k has a front handle if k <= n_handles - 3), and the
+    tail's rear handle, the last one: for the contest's 224 handles exactly
+    :data:`CONTEST_TABLE_HANDLES`.
+    """
+    body = [k for k in CONTEST_TABLE_HANDLES[:-1] if k <= n_handles - 3]
+    return (*body, n_handles - 1)
+
 
 DECIMALS = 6
 """Decimals of every value in the result files and tables (the contest asks for 6)."""
@@ -184,7 +198,9 @@ class _TableData:
     n_handles: int
 
 
-def _table_data(times: Any, x: Any, y: Any, speed: Any, handles: Sequence[int]) -> _TableData:
+def _table_data(
+    times: Any, x: Any, y: Any, speed: Any, handles: Sequence[int] | None
+) -> _TableData:
     """Check the table input once for every output format.
 
     ``x``, ``y``, ``speed`` have shape ``(n_handles, n_times)`` with
@@ -208,6 +224,8 @@ def _table_data(times: Any, x: Any, y: Any, speed: Any, handles: Sequence[int]) 
             + ", ".join(f"{n} {a.shape}" for n, a in arrays.items())
         )
     n_handles = arrays["x"].shape[0]
+    if handles is None:
+        handles = table_handles(n_handles)
     selected = tuple(operator.index(k) for k in handles)
     if not selected:
         raise ValueError("handles must name at least one handle")
@@ -239,7 +257,7 @@ def handle_table(
     x: Any,
     y: Any,
     speed: Any,
-    handles: Sequence[int] = CONTEST_TABLE_HANDLES,
+    handles: Sequence[int] | None = None,
 ) -> list[dict[str, Any]]:
     """The table as records, one per handle, at full precision.
 
@@ -252,7 +270,7 @@ def handle_table(
         ``(n_handles, n_times)`` (or ``(n_handles,)`` for a scalar ``times``).
         Select the table's moments before calling, e.g. ``x[:, ::60]``.
     handles
-        Handle indices to tabulate, in table order.
+        Handle indices to tabulate, in table order; default :func:`table_handles`.
 
     Returns
     -------
@@ -286,7 +304,7 @@ def table_grid(
     x: Any,
     y: Any,
     speed: Any,
-    handles: Sequence[int] = CONTEST_TABLE_HANDLES,
+    handles: Sequence[int] | None = None,
 ) -> tuple[list[str], list[list[str]]]:
     """The table as text cells, the common source of the Markdown and CSV forms.
 
@@ -324,7 +342,7 @@ def table_markdown(
     x: Any,
     y: Any,
     speed: Any,
-    handles: Sequence[int] = CONTEST_TABLE_HANDLES,
+    handles: Sequence[int] | None = None,
 ) -> str:
     """The table as a GitHub-flavoured Markdown table (values right-aligned).
 
@@ -349,7 +367,7 @@ def table_csv(
     x: Any,
     y: Any,
     speed: Any,
-    handles: Sequence[int] = CONTEST_TABLE_HANDLES,
+    handles: Sequence[int] | None = None,
 ) -> str:
     """The table as CSV text (``\\n`` line ends), the cells of :func:`table_grid`."""
     header, rows = table_grid(times, x, y, speed, handles)
@@ -372,7 +390,7 @@ def write_table(
     x: Any,
     y: Any,
     speed: Any,
-    handles: Sequence[int] = CONTEST_TABLE_HANDLES,
+    handles: Sequence[int] | None = None,
 ) -> Path:
     """Write the table to ``path`` atomically, in the format its suffix names.
 

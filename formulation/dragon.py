@@ -7,16 +7,22 @@ is another ``Dragon`` value, not another piece of code.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 
+from formulation.validation import check_fields, spec
 
-def _require_positive(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+MAX_BENCHES = 5000
+"""Most benches accepted: the NLP has (benches + 1) x times variables, and 5000 benches
+already make a million at 200 times."""
+MAX_LENGTH = 100.0
+"""Longest bench (m) accepted; the checks' absolute tolerances assume lengths of metres."""
+
+
+def _length(default: float, help: str, high: float = MAX_LENGTH) -> field:
+    return field(default=default, metadata=spec(help, "m", 0.0, high))
 
 
 @dataclass(frozen=True)
@@ -47,26 +53,38 @@ class Dragon:
     spans handles j and j + 1.
     """
 
-    n_benches: int = 223
-    head_length: float = 3.41
-    body_length: float = 2.20
-    tail_length: float = 2.20
-    width: float = 0.30
-    hole_offset: float = 0.275
+    n_benches: int = field(
+        default=223,
+        metadata=spec(
+            "number of benches, head and tail included", low=2, high=MAX_BENCHES, kind=int
+        ),
+    )
+    head_length: float = _length(3.41, "length of the head bench")
+    body_length: float = _length(2.20, "length of every body bench")
+    tail_length: float = _length(2.20, "length of the tail bench")
+    width: float = _length(0.30, "width of every bench", high=10.0)
+    hole_offset: float = _length(0.275, "distance of each hole's centre from its bench end")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.n_benches, int) or isinstance(self.n_benches, bool):
-            raise ValueError(f"n_benches must be an integer >= 2, got {self.n_benches!r}")
-        if self.n_benches < 2:
-            raise ValueError(f"n_benches must be an integer >= 2, got {self.n_benches!r}")
-        for name in ("head_length", "body_length", "tail_length", "width", "hole_offset"):
-            _require_positive(name, getattr(self, name))
+        check_fields(self)
         shortest = min(self.head_length, self.body_length, self.tail_length)
         if 2 * self.hole_offset >= shortest:
             raise ValueError(
                 "hole_offset must be in (0, shortest bench length / 2) = "
                 f"(0, {shortest / 2}) m, got {self.hole_offset!r}"
             )
+
+    @classmethod
+    def from_fields(cls, **values: object) -> Dragon:
+        """A dragon from some of its fields; the tail follows ``body_length`` unless given.
+
+        So ``Dragon.from_fields(body_length=2.0)`` has a 2.0 m tail too: the
+        contest's tail is a body bench, and a scenario file or CLI option that
+        changes the body means the tail unless ``tail_length`` says otherwise.
+        """
+        if "body_length" in values and "tail_length" not in values:
+            values = {**values, "tail_length": values["body_length"]}
+        return cls(**values)
 
     @property
     def n_handles(self) -> int:

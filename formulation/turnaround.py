@@ -77,6 +77,7 @@ import casadi as ca
 import numpy as np
 
 from formulation.paths import ArchimedeanSpiral, Expr
+from formulation.validation import require_positive
 
 SPIRAL_NEWTON_STEPS = 3
 """Unrolled Newton steps of :func:`spiral_polar_angle` (machine precision, see there)."""
@@ -90,19 +91,6 @@ MAX_RADIUS = 1000.0
 
 _SPIRAL = ArchimedeanSpiral(1.0)  # its expressions read the pitch from q, not from itself
 _ARC_FIELDS = 5  # centre x, centre y, radius, start angle, signed turn
-
-
-def require_positive(name: str, value: float, unit: str, high: float = math.inf) -> float:
-    """``value`` as a float, or a ``ValueError`` naming ``name``, its unit and the range.
-
-    The range is > 0, and <= ``high`` if one is given.
-    """
-    allowed = "> 0" if high == math.inf else f"in (0, {high:g}]"
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name} must be a finite number {allowed} ({unit}), got {value!r}")
-    if not (math.isfinite(value) and 0 < value <= high):
-        raise ValueError(f"{name} must be a finite number {allowed} ({unit}), got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -256,7 +244,7 @@ def s_curve(
     """
     pitch = require_positive("pitch", pitch, "m")
     radius = require_positive("radius", radius, "m", MAX_RADIUS)
-    ratio = require_positive("ratio", ratio, "r1 / r2")
+    ratio = require_positive("ratio", ratio)
     b = pitch / (2 * math.pi)
     theta = _entry_theta(b, radius, entry_theta)
     r_entry = b * theta

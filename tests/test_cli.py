@@ -30,13 +30,20 @@ def test_q1_writes_every_file(q1_run):
 
 def test_q1_summary(q1_run):
     summary = json.loads((q1_run / "q1.json").read_text(encoding="utf-8"))
-    assert summary["parameters"] == {
+    assert summary["scenario"] == {
         "pitch": 0.55,
-        "head_speed": 1.0,
         "start_turn": 16.0,
+        "head_speed": 1.0,
+        "n_benches": 223,
+        "head_length": 3.41,
+        "body_length": 2.2,
+        "tail_length": 2.2,
+        "width": 0.3,
+        "hole_offset": 0.275,
         "t_end": 300.0,
         "step": 1.0,
     }
+    assert summary["verified"] is True
     assert summary["solver"]["status"] == "Solve_Succeeded"
     assert summary["solver"]["max_link_residual_m"] <= 1e-10
     assert summary["independent_solver_disagreement"]["position_m"] <= 1e-9
@@ -198,3 +205,45 @@ def test_interrupt_leaves_no_half_written_file(tmp_path, delay):
             json.loads((out / name).read_text(encoding="utf-8"))
         if name.endswith(".xlsx"):
             openpyxl.load_workbook(out / name, read_only=True).close()
+
+
+def test_version_names_the_installed_package(capsys):
+    from importlib import metadata
+
+    with pytest.raises(SystemExit) as caught:
+        main(["--version"])
+    assert caught.value.code == 0
+    assert capsys.readouterr().out.strip() == f"bench-dragon {metadata.version('bench-dragon')}"
+
+
+@pytest.mark.parametrize("task", ["q1", "q2", "q3", "q4", "q5", "all"])
+def test_every_task_takes_the_dragon_and_a_scenario_file(capsys, task):
+    with pytest.raises(SystemExit):
+        main([task, "--help"])
+    text = capsys.readouterr().out
+    for option in ("--n-benches", "--head-length", "--body-length", "--tail-length", "--width"):
+        assert option in text, (task, option)
+    assert "--hole-offset" in text and "--scenario" in text
+
+
+def test_all_takes_only_the_dragon_from_a_scenario_file(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text("pitch = 0.6\n", encoding="utf-8")
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "experiments.cli",
+            "all",
+            "--scenario",
+            str(path),
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2
+    assert "unknown key 'pitch'; allowed keys: n_benches, head_length" in done.stderr
+    assert not out.exists()

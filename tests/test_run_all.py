@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
-from experiments.run_all import TASKS, available_tasks, summary_markdown
+import importlib
+import inspect
+
+from experiments.run_all import summary_markdown
+from experiments.tasks import TASKS
 
 
 def test_summary_lists_answers_tables_and_files(tmp_path):
@@ -21,10 +25,12 @@ def test_summary_lists_answers_tables_and_files(tmp_path):
     assert "Task 1" not in text  # no q1 summary given: no section
 
 
-def test_every_task_script_is_found():
-    names = [name for name, *_ in available_tasks()]
-    assert names == [name for name, *_ in TASKS][: len(names)]
-    assert names == ["q1", "q2", "q3", "q4", "q5"]
+def test_every_task_script_is_found_and_runs_a_scenario():
+    assert [task.name for task in TASKS] == ["q1", "q2", "q3", "q4", "q5"]
+    for task in TASKS:
+        module = importlib.import_module(task.module)
+        names = list(inspect.signature(module.run).parameters)
+        assert len(names) == 4 and names[0] == "scenario" and names[2:] == ["out", "progress"]
 
 
 def test_animation_is_a_gif_and_bad_settings_are_refused(tmp_path):

@@ -18,7 +18,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from experiments.q4_turnaround import Q4Settings, run
+from experiments.q4_turnaround import run
 from formulation.dragon import Dragon
 from formulation.paths import path_function
 from formulation.turnaround import (
@@ -30,6 +30,7 @@ from formulation.turnaround import (
 )
 from solvers.independent import turnaround_reference as ref
 from solvers.numerics.path_eval import PathEvaluator
+from solvers.scenario import TurnaroundScenario
 from solvers.tasks.turnaround import reference_curve, supported_times, turnaround_trajectory
 
 DRAGON = Dragon()
@@ -338,7 +339,7 @@ def test_times_outside_the_model_are_refused():
 
 
 def test_run_writes_every_file(tmp_path):
-    summary = run(Q4Settings(), tmp_path)
+    summary = run(TurnaroundScenario(), None, tmp_path)
     for name in (
         "result4.xlsx",
         "q4_table.md",

@@ -58,6 +58,8 @@ import math
 
 import numpy as np
 
+from formulation.validation import require_positive
+
 __all__ = [
     "arc_length",
     "finite_difference_speeds",
@@ -74,16 +76,6 @@ _REL_STEP_TOL = 1e-15
 # --------------------------------------------------------------------------- #
 # validation
 # --------------------------------------------------------------------------- #
-def check_positive_scalar(value: float, name: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite real number > 0, got {value!r}") from None
-    if not math.isfinite(x) or x <= 0.0:
-        raise ValueError(f"{name} must be a finite real number > 0, got {value!r}")
-    return x
-
-
 def _check_link_lengths(link_lengths: np.ndarray) -> np.ndarray:
     d = np.asarray(link_lengths, dtype=float)
     if d.ndim != 1 or d.size == 0:
@@ -137,7 +129,7 @@ def arc_length(pitch: float, theta: np.ndarray) -> np.ndarray:
     numpy.ndarray
         ``(b/2) * (theta*sqrt(1+theta^2) + asinh(theta))`` with ``b = pitch/(2 pi)``.
     """
-    b = check_positive_scalar(pitch, "pitch") / _TWO_PI
+    b = require_positive("pitch", pitch) / _TWO_PI
     th = np.asarray(theta, dtype=float)
     return 0.5 * b * (th * np.sqrt(1.0 + th * th) + np.arcsinh(th))
 
@@ -311,9 +303,9 @@ def spiral_chain(
     ValueError
         If any argument is outside its allowed range (the message names it).
     """
-    p = check_positive_scalar(pitch, "pitch")
-    v = check_positive_scalar(head_speed, "head_speed")
-    th_s = check_positive_scalar(theta_start, "theta_start")
+    p = require_positive("pitch", pitch)
+    v = require_positive("head_speed", head_speed)
+    th_s = require_positive("theta_start", theta_start)
     d = _check_link_lengths(link_lengths)
     b = p / _TWO_PI
     s_start = 0.5 * b * (th_s * math.sqrt(1.0 + th_s * th_s) + math.asinh(th_s))
@@ -352,7 +344,7 @@ def spiral_points(pitch: float, theta: np.ndarray) -> tuple[np.ndarray, np.ndarr
     x, y : numpy.ndarray
         ``b theta cos theta`` and ``b theta sin theta``, same shape as ``theta``.
     """
-    b = check_positive_scalar(pitch, "pitch") / _TWO_PI
+    b = require_positive("pitch", pitch) / _TWO_PI
     th = np.asarray(theta, dtype=float)
     r = b * th
     return r * np.cos(th), r * np.sin(th)
@@ -386,8 +378,8 @@ def rigid_bench_speeds(pitch: float, theta: np.ndarray, head_speed: float) -> np
     ValueError
         If any argument is outside its allowed range (the message names it).
     """
-    p = check_positive_scalar(pitch, "pitch")
-    v = check_positive_scalar(head_speed, "head_speed")
+    p = require_positive("pitch", pitch)
+    v = require_positive("head_speed", head_speed)
     th = _check_theta(theta)
     b = p / _TWO_PI
     c, s = np.cos(th), np.sin(th)
@@ -429,7 +421,7 @@ def finite_difference_speeds(
     ValueError
         If any argument is outside its allowed range (the message names it).
     """
-    hh = check_positive_scalar(h, "h")
+    hh = require_positive("h", h)
     t = np.asarray(times, dtype=float)
     if t.ndim != 1:
         raise ValueError(f"times must be a 1-D array, got shape {t.shape}")

@@ -60,8 +60,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from formulation.validation import require_positive
 from solvers.independent import reference as spiral
-from solvers.independent.reference import check_positive_scalar
 
 __all__ = [
     "SCurve",
@@ -160,11 +160,11 @@ def construct_s_curve(
         Polar angle of the entry on the in-spiral, in (0, radius / b];
         default radius / b (the entry on the disc boundary).
     """
-    pitch = check_positive_scalar(pitch, "pitch")
+    pitch = require_positive("pitch", pitch)
     b = pitch / (2 * math.pi)
-    radius = check_positive_scalar(radius, "radius")
-    k = check_positive_scalar(ratio, "ratio")
-    theta = radius / b if entry_theta is None else check_positive_scalar(entry_theta, "entry_theta")
+    radius = require_positive("radius", radius)
+    k = require_positive("ratio", ratio)
+    theta = radius / b if entry_theta is None else require_positive("entry_theta", entry_theta)
     if b * theta > radius * (1 + 1e-12):
         raise ValueError(f"entry_theta must be in (0, {radius / b}] rad (inside the disc)")
     r = b * theta
@@ -332,7 +332,7 @@ def chain(
     if t.ndim != 1 or not np.all(np.isfinite(t)):
         raise ValueError("times must be a 1-D array of finite values")
     u = np.empty((d.size + 1, t.size))
-    u[0] = -check_positive_scalar(head_speed, "head_speed") * t
+    u[0] = -require_positive("head_speed", head_speed) * t
     for k in range(d.size):
         u[k + 1] = _next_handle(curve, u[k], float(d[k]))
     return u
@@ -351,7 +351,7 @@ def _rigid_bench_rates(curve: SCurve, u: np.ndarray, head_speed: float) -> np.nd
     ex, ey = x[:-1] - x[1:], y[:-1] - y[1:]
     ratio = (tx[:-1] * ex + ty[:-1] * ey) / (tx[1:] * ex + ty[1:] * ey)
     rate = np.empty(u.shape)
-    rate[0] = check_positive_scalar(head_speed, "head_speed")
+    rate[0] = require_positive("head_speed", head_speed)
     rate[1:] = rate[0] * np.cumprod(ratio, axis=0)
     return rate
 
@@ -382,7 +382,7 @@ def finite_difference_speeds(
     h: float = 1e-4,
 ) -> np.ndarray:
     """Speeds |p(t + h) - p(t - h)| / (2 h) of every handle (central differences)."""
-    h = check_positive_scalar(h, "h")
+    h = require_positive("h", h)
     t = np.asarray(times, float)
     u = chain(curve, link_lengths, np.concatenate([t - h, t + h]), head_speed)
     x, y = points(curve, u)

@@ -9,12 +9,12 @@ per (dragon, number of times), since the pitch is a parameter of the NLP.
 from __future__ import annotations
 
 import functools
-import math
 
 import numpy as np
 
 from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.paths import ArchimedeanSpiral
+from formulation.validation import require_positive
 from solvers.numerics.path_eval import PathEvaluator
 from solvers.numerics.trajectory import Trajectory, TrajectorySolver
 
@@ -28,13 +28,19 @@ MAX_START_TURN = 10_000.0
 """Largest start turn accepted, for the same reason."""
 
 
-def _finite(name: str, value: float, low: float, unit: str, high: float = math.inf) -> float:
-    allowed = f"> {low}" if high == math.inf else f"in ({low}, {high}]"
-    if not isinstance(value, (int, float, np.floating, np.integer)) or isinstance(value, bool):
-        raise ValueError(f"{name} must be a number {allowed} {unit}, got {value!r}")
-    if not (math.isfinite(value) and low < value <= high):
-        raise ValueError(f"{name} must be a finite number {allowed} {unit}, got {value!r}")
-    return float(value)
+def check_start(pitch: float, start_turn: float, dragon: Dragon) -> None:
+    """Raise ``ValueError`` unless the head starts outside the half-turn radius.
+
+    Inside it a link can span more than half a turn, and the nearest root behind a
+    handle is no longer the only one within reach (:meth:`ArchimedeanSpiral.half_turn_radius`).
+    """
+    floor = ArchimedeanSpiral(pitch).half_turn_radius(float(dragon.link_lengths.max()))
+    if pitch * start_turn < floor:
+        raise ValueError(
+            f"start_turn must be >= {floor / pitch:.6f} for pitch {pitch} m: the head must "
+            f"start at least {floor:.6f} m from the centre for the dragon to fit behind it, "
+            f"got {start_turn!r}"
+        )
 
 
 def reachable_time(dragon: Dragon, pitch: float, start_turn: float, head_speed: float) -> float:
@@ -82,20 +88,15 @@ def coiling_trajectory(
     ValueError
         For a bad parameter; the message names it and its allowed range.
     """
-    pitch = _finite("pitch", pitch, 0, "m", MAX_PITCH)
-    start_turn = _finite("start_turn", start_turn, 0, "turns", MAX_START_TURN)
-    head_speed = _finite("head_speed", head_speed, 0, "m/s", MAX_HEAD_SPEED)
+    pitch = require_positive("pitch", pitch, "m", MAX_PITCH)
+    start_turn = require_positive("start_turn", start_turn, "turns", MAX_START_TURN)
+    head_speed = require_positive("head_speed", head_speed, "m/s", MAX_HEAD_SPEED)
     times = np.asarray(times, float).ravel()
     if times.size == 0 or not np.all(np.isfinite(times)):
         raise ValueError("times must be a non-empty array of finite numbers (s)")
+    check_start(pitch, start_turn, dragon)
     spiral = ArchimedeanSpiral(pitch)
     floor = spiral.half_turn_radius(float(dragon.link_lengths.max()))
-    if pitch * start_turn < floor:
-        raise ValueError(
-            f"start_turn must be >= {floor / pitch:.6f} for pitch {pitch} m: the head must "
-            f"start at least {floor:.6f} m from the centre for the dragon to fit behind it, "
-            f"got {start_turn!r}"
-        )
     latest = reachable_time(dragon, pitch, start_turn, head_speed)
     if times.max() > latest:
         raise ValueError(

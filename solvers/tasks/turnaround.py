@@ -29,9 +29,9 @@ from formulation.turnaround import (
     MIN_ENTRY_THETA,
     TurnaroundGeometry,
     TurnaroundPath,
-    require_positive,
     s_curve,
 )
+from formulation.validation import require_positive
 from solvers.independent import turnaround_reference as reference
 from solvers.numerics.path_eval import PathEvaluator
 from solvers.numerics.trajectory import Trajectory, TrajectorySolver

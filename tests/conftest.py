@@ -1,0 +1,51 @@
+"""Shared fixtures: small dragons for the fast tier, and runs made once per session.
+
+The ``slow`` marker (registered in ``pyproject.toml``) marks what needs contest-scale runs;
+``python -m pytest -m "not slow"`` is the fast tier a developer runs while working.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from formulation.dragon import Dragon
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SMALL_DRAGON = Dragon(n_benches=10)
+"""Ten of the contest's benches: every task runs on it in about a second."""
+
+SMALL_RUNS: dict[str, list[str]] = {
+    "q1": ["--n-benches", "20", "--pitch", "0.6", "--t-end", "30", "--step", "0.5"],
+    "q2": ["--n-benches", "30", "--head-speed", "1.7", "--width", "0.31"],
+    "q3": ["--n-benches", "25", "--sweep-from", "0.40", "--sweep-to", "0.50"]
+    + ["--sweep-step", "0.02", "--no-bisect"],
+    "q4": ["--n-benches", "30", "--ratio", "1.6"],
+    "q5": ["--n-benches", "30", "--ratio", "1.8", "--limit", "2.5"],
+}
+"""CLI options of one small, non-default run of every task (each a few seconds)."""
+
+
+@pytest.fixture
+def small_dragon() -> Dragon:
+    return SMALL_DRAGON
+
+
+@pytest.fixture(scope="session")
+def small_results(tmp_path_factory) -> dict[str, Path]:
+    """Task name -> the output directory of its :data:`SMALL_RUNS` run, made once per session.
+
+    Each is a separate ``bench-dragon`` process, as a user runs it.
+    """
+    found = {}
+    for task, options in SMALL_RUNS.items():
+        out = tmp_path_factory.mktemp(f"small-{task}")
+        command = [sys.executable, "-m", "experiments.cli", task, *options, "--out", str(out)]
+        done = subprocess.run([*command, "--quiet"], capture_output=True, text=True, cwd=ROOT)
+        assert done.returncode == 0, f"{task}: {done.stderr}"
+        found[task] = out
+    return found
