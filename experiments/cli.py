@@ -126,6 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
             "shown. Writes q1_coiling.gif, q2_termination.gif or q4_turnaround.gif."
         ),
     )
+    _add_study(commands)
     animate.add_argument("which", choices=["q1", "q2", "q4"], help="which motion to animate")
     animate.add_argument(
         "--frames", type=int, default=80, help="number of frames, 2..2000 (default 80)"
@@ -133,6 +134,70 @@ def build_parser() -> argparse.ArgumentParser:
     animate.add_argument("--fps", type=int, default=12, help="frames per second (default 12)")
     _add_common(animate)
     return parser
+
+
+def _add_study(commands) -> None:
+    study = commands.add_parser(
+        "study",
+        help="one task over a grid of scenario fields: study.csv, study.json, study.png",
+        description=(
+            "Runs one task for every combination of the --vary values, each variant checked "
+            "by the task's independent methods. A failing variant is recorded, not fatal; "
+            "study.csv is rewritten after every row, so Ctrl-C keeps the rows done and the "
+            "same command resumes. Any field of the task varies (bench-dragon TASK --help "
+            "lists them, with '_' for '-')."
+        ),
+    )
+    study.add_argument("which", choices=[task.name for task in TASKS], help="the task")
+    study.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUES",
+        help="a field and its values: a:b:step (inclusive) or v1,v2,...; repeat for a grid",
+    )
+    study.add_argument("--scenario", type=Path, metavar="FILE", help="the base scenario file")
+    study.add_argument(
+        "--workers", type=_integer, default=2, help="local worker processes (default 2)"
+    )
+    study.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="a dask.distributed scheduler to run the rows on (pip install -e '.[cluster]')",
+    )
+    _add_common(study)
+
+
+def _run_study(args: argparse.Namespace) -> None:
+    from experiments import study
+
+    task = BY_NAME[args.which]
+    if not 1 <= args.workers <= 64:
+        raise ValueError(f"workers must be an integer in [1, 64], got {args.workers}")
+    base = load_scenario(args.scenario, task.specs()) if args.scenario else {}
+    plan = study.plan_study(task.name, base, study.parse_vary(args.vary, task))
+    stream = None if args.quiet else sys.stderr
+    if args.scheduler is None:
+        study.study(
+            plan.task, plan.base, plan.grid, workers=args.workers, out=args.out, progress=stream
+        )
+        return
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ValueError(
+            "scheduler: dask.distributed is not installed; pip install -e '.[cluster]'"
+        ) from None
+    with Client(args.scheduler) as client:
+        study.study(
+            plan.task,
+            plan.base,
+            plan.grid,
+            client.get_executor(),
+            workers=args.workers,
+            out=args.out,
+            progress=stream,
+        )
 
 
 def _version() -> str:
@@ -160,6 +225,9 @@ def _run_task(args: argparse.Namespace, progress: Progress) -> None:
 
     The output directory is created only once the scenario is known to be valid.
     """
+    if args.task == "study":
+        _run_study(args)
+        return
     if args.task == "animate":
         from experiments import animate
 

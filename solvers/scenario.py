@@ -226,6 +226,7 @@ class CoilingScenario(_ScenarioBase):
         *,
         verify: bool = True,
         report=None,
+        workers: int | None = None,
         **changes: Any,
     ) -> Result:
         """The smallest pitch that reaches the turnaround disc untouched (Task 3).
@@ -237,8 +238,10 @@ class CoilingScenario(_ScenarioBase):
         The certificates at the answer +- 1e-6 m always run; ``verify`` (and
         ``search.bisect``) adds the independent bisection of the pitch by the
         certificate alone, without which the result is marked unverified.
+        ``workers`` processes sweep the pitches (default: up to 2; 1 inside a
+        study's own worker processes).
         """
-        from solvers.tasks.min_pitch import min_pitch
+        from solvers.tasks.min_pitch import WORKERS, min_pitch
 
         search = dataclasses.replace(search or PitchSearch(), **changes)
         found = min_pitch(
@@ -249,6 +252,7 @@ class CoilingScenario(_ScenarioBase):
             self.dragon,
             report=report,
             bisect=verify and search.bisect,
+            workers=WORKERS if workers is None else workers,
         )
         checks = {
             "pitch_above_nearest_miss_m": found.above.smallest_gap,
