@@ -27,13 +27,13 @@ from experiments.tables import table_handles, write_table
 from experiments.tasks import BY_NAME
 from experiments.xlsx import template_path, write_motion_workbook
 from formulation.dragon import CONTEST_DRAGON, Dragon
-from formulation.turnaround import TurnaroundGeometry, TurnaroundPath, s_curve, s_curve_length
+from formulation.turnaround import TurnaroundGeometry, TurnaroundPath
 from solvers.independent.certificate import Certificate
 from solvers.numerics.path_eval import PathEvaluator
 from solvers.numerics.trajectory import Trajectory
 from solvers.scenario import Result, TurnaroundScenario
 from solvers.tasks.turnaround import (
-    reference_curve,
+    lengths_by_ratio,
 )
 
 CONTEST_TIMES = np.arange(-100.0, 101.0)
@@ -194,34 +194,14 @@ def shortest_section(shortest: Result) -> dict:
     }
 
 
-def shortening_section(scenario: TurnaroundScenario, ratios=LENGTH_RATIOS) -> dict:
+def shortening_section(scenario: TurnaroundScenario) -> dict:
     """The S-curve's length for several ratios, by both constructions, and the verdict.
 
-    Each ratio is constructed twice: in closed form and by the independent
-    solver's numerical tangency equation, so the table itself checks the claim
-    that the length does not depend on the ratio. ``head_link_fits_both_arcs``
-    says whether the dragon could take that S-curve at all (both radii at least
-    half the head's link, :func:`solvers.tasks.turnaround.check_dragon_fits`).
+    The table is :func:`solvers.tasks.turnaround.lengths_by_ratio`: each ratio
+    constructed in closed form and by the independent solver's tangency
+    equation, so it checks the claim that the length does not depend on the ratio.
     """
-    longest = float(scenario.dragon.link_lengths.max())
-    rows = []
-    for ratio in ratios:
-        geometry = s_curve(scenario.pitch, scenario.radius, ratio)
-        rows.append(
-            {
-                "ratio": ratio,
-                "r1_m": geometry.arc1.radius,
-                "r2_m": geometry.arc2.radius,
-                "turning_angle_rad": abs(geometry.arc1.turn),
-                "length_m": geometry.length,
-                "independent_length_m": reference_curve(geometry).length,
-                "head_link_fits_both_arcs": 2 * min(geometry.arc1.radius, geometry.arc2.radius)
-                >= longest,
-            }
-        )
-    lengths = [row[key] for row in rows for key in ("length_m", "independent_length_m")]
-    formula = s_curve_length(scenario.pitch, scenario.radius)
-    deviation = max(abs(v - formula) for v in lengths)
+    table = lengths_by_ratio(scenario.pitch, scenario.radius, scenario.dragon, LENGTH_RATIOS)
     return {
         "question": "Can the arcs be adjusted, keeping every tangency, so that the S-curve "
         "is shorter?",
@@ -230,10 +210,10 @@ def shortening_section(scenario: TurnaroundScenario, ratios=LENGTH_RATIOS) -> di
         "L = 2 b sqrt(1 + theta_E^2) arctan(theta_E) does not depend on the ratio; only the "
         "split of the turn between the arcs and the tangent point (on the chord, dividing it "
         "ratio : 1) move. A shorter S-curve needs an entry point further in.",
-        "shorter_by_another_ratio": deviation > LENGTH_TOL,
-        "length_formula_m": formula,
-        "length_by_ratio": rows,
-        "largest_deviation_from_formula_m": deviation,
+        "shorter_by_another_ratio": table.largest_deviation > LENGTH_TOL,
+        "length_formula_m": table.formula,
+        "length_by_ratio": table.rows,
+        "largest_deviation_from_formula_m": table.largest_deviation,
     }
 
 

@@ -18,6 +18,8 @@ from __future__ import annotations
 import functools
 import math
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -30,6 +32,7 @@ from formulation.turnaround import (
     TurnaroundGeometry,
     TurnaroundPath,
     s_curve,
+    s_curve_length,
 )
 from formulation.validation import require_positive
 from solvers.independent import turnaround_reference as reference
@@ -260,6 +263,59 @@ def reference_curve(geometry: TurnaroundGeometry) -> reference.SCurve:
     return reference.construct_s_curve(
         geometry.pitch, geometry.radius, geometry.ratio, geometry.entry_theta
     )
+
+
+@dataclass(frozen=True)
+class LengthTable:
+    """The S-curve's length against the ratio, by two constructions (:func:`lengths_by_ratio`).
+
+    Attributes
+    ----------
+    rows
+        Per ratio: r1, r2 (m), the turning angle (rad), the closed form's length
+        and the independent construction's (m), and whether the head's link
+        fits both arcs as a chord.
+    formula
+        L = 2 b sqrt(1 + theta_E^2) arctan(theta_E) (m), which has no ratio in it.
+    largest_deviation
+        The largest difference of any row's lengths from the formula (m).
+    """
+
+    rows: list[dict]
+    formula: float
+    largest_deviation: float
+
+
+def lengths_by_ratio(
+    pitch: float, radius: float, dragon: Dragon, ratios: Sequence[float]
+) -> LengthTable:
+    """The S-curve for each ratio, in closed form and by the independent solver.
+
+    Two constructions that share no code, against the ratio-free formula:
+    a check of the claim that adjusting the ratio cannot shorten the curve.
+    ``head_link_fits_both_arcs`` says whether the dragon could take that
+    S-curve at all (both radii at least half the longest link,
+    :func:`check_dragon_fits`).
+    """
+    longest = float(dragon.link_lengths.max())
+    rows = []
+    for ratio in ratios:
+        geometry = s_curve(pitch, radius, ratio)
+        rows.append(
+            {
+                "ratio": ratio,
+                "r1_m": geometry.arc1.radius,
+                "r2_m": geometry.arc2.radius,
+                "turning_angle_rad": abs(geometry.arc1.turn),
+                "length_m": geometry.length,
+                "independent_length_m": reference_curve(geometry).length,
+                "head_link_fits_both_arcs": 2 * min(geometry.arc1.radius, geometry.arc2.radius)
+                >= longest,
+            }
+        )
+    formula = s_curve_length(pitch, radius)
+    lengths = [row[key] for row in rows for key in ("length_m", "independent_length_m")]
+    return LengthTable(rows, formula, max(abs(v - formula) for v in lengths))
 
 
 def verify_turnaround(
