@@ -105,3 +105,20 @@ def test_no_contact_case_gives_a_clear_message(pitch):
         termination(pitch=pitch)
     last = reachable_time(DRAGON, pitch, 16.0, 1.0)
     assert exact_gaps(pitch, 1.0, 16.0, last).min() > 0.1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pitch", [0.45, 0.5])
+def test_pitches_where_ipopt_first_loses_feasibility_are_answered(pitch):
+    """From the scan interval's start Ipopt can stall in overlap (it did at these pitches).
+
+    The driver then halves the interval by the NLP alone; the answer must still be the
+    first contact: inside the certificate's bracket, exact gap 0, all free just before.
+    """
+    found = termination(pitch)
+    cert = found.certificate
+    assert cert.t_lo - AGREEMENT <= found.time <= cert.t_hi + AGREEMENT
+    gaps = exact_gaps(pitch, 1.0, 16.0, found.time)
+    assert abs(gaps.min()) <= CONTACT
+    assert exact_gaps(pitch, 1.0, 16.0, found.time - 1e-3).min() > 0
+    assert found.bracket[1] - found.bracket[0] < 1.0  # it was halved

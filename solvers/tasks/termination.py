@@ -34,7 +34,7 @@ from formulation.paths import ArchimedeanSpiral
 from formulation.termination import termination_nlp
 from solvers.independent import certificate as cert
 from solvers.independent import rectangles
-from solvers.numerics.ipopt import IpoptProblem, IpoptSettings
+from solvers.numerics.ipopt import IpoptProblem, IpoptSettings, SolveError
 from solvers.numerics.trajectory import Trajectory
 from solvers.tasks.coiling import coiling_trajectory, reachable_time
 
@@ -48,6 +48,11 @@ SCAN_STEP = 1.0
 """Width (s) of the scan interval the NLP is started in."""
 ANGLES = np.linspace(0.0, 2 * np.pi, 720, endpoint=False)
 """Directions tried for the starting separating line of each candidate pair."""
+
+MAX_HALVINGS = 6
+"""How often the scan interval may be halved when Ipopt loses feasibility on it."""
+END_TOL = 1e-9
+"""An NLP answer within this (s) of its interval's end sits on the end: no contact in it."""
 
 TERMINATION_SETTINGS = IpoptSettings(tol=1e-10, constr_viol_tol=1e-11, residual_tol=1e-10)
 
@@ -151,20 +156,8 @@ def termination(
     started = time.perf_counter()
     t_a = t_start + SCAN_STEP * math.floor((certificate.t_lo - t_start) / SCAN_STEP)
     t_b = min(t_a + SCAN_STEP, t_end)
-    moments = [
-        coiling_trajectory(np.array([t]), pitch, start_turn, head_speed, dragon)
-        for t in (t_a, (t_a + t_b) / 2, t_b)
-    ]
-    before = moments[0]
-    pairs, angles, offsets = candidate_pairs(moments, dragon)
-    model = termination_nlp(ArchimedeanSpiral(pitch), dragon, pairs)
-    problem = IpoptProblem(model.nlp, TERMINATION_SETTINGS, "termination")
-    lbg, ubg = model.constraint_bounds()
-    lbx, ubx = model.variable_bounds(t_a, t_b)
-    q = model.layout.pack([pitch], head_speed, 2 * math.pi * start_turn)
-    x0 = model.pack(before.u[:, 0], t_a, angles, offsets)
-    solution = problem.solve(x0, q, lbg, ubg, lbx, ubx)
-    _, t_star, _, _ = model.unpack(solution.x)
+    scenario = (pitch, start_turn, head_speed, dragon)
+    solution, t_star, (t_a, t_b), pairs = _latest_free_time(scenario, t_a, t_b)
     clock["termination NLP"] = time.perf_counter() - started
 
     started = time.perf_counter()
@@ -190,6 +183,55 @@ def termination(
     )
     _confirm(result)
     return result
+
+
+def _solve_termination_nlp(scenario: tuple, t_a: float, t_b: float):
+    """Maximise t in [t_a, t_b] subject to the chain and a separating line per candidate pair."""
+    pitch, start_turn, head_speed, dragon = scenario
+    moments = [
+        coiling_trajectory(np.array([t]), pitch, start_turn, head_speed, dragon)
+        for t in (t_a, (t_a + t_b) / 2, t_b)
+    ]
+    pairs, angles, offsets = candidate_pairs(moments, dragon)
+    model = termination_nlp(ArchimedeanSpiral(pitch), dragon, pairs)
+    problem = IpoptProblem(model.nlp, TERMINATION_SETTINGS, "termination")
+    lbg, ubg = model.constraint_bounds()
+    lbx, ubx = model.variable_bounds(t_a, t_b)
+    q = model.layout.pack([pitch], head_speed, 2 * math.pi * start_turn)
+    x0 = model.pack(moments[0].u[:, 0], t_a, angles, offsets)
+    solution = problem.solve(x0, q, lbg, ubg, lbx, ubx)
+    return solution, float(model.unpack(solution.x)[1]), pairs
+
+
+def _latest_free_time(scenario: tuple, t_a: float, t_b: float):
+    """The termination NLP on the scan interval, halving it where Ipopt loses feasibility.
+
+    From a guess at the free start t_a, Ipopt can step t past the contact
+    into overlap and stall there (``Infeasible_Problem_Detected``; seen at
+    pitch 0.5 m on the contest's dragon). The interval is then halved, using
+    the NLP alone: on the first half, an answer below the half's end is the
+    contact; an answer on the end means everything is free up to it, and the
+    contact lies in the second half. The certificate's bracket is not used
+    here, so it still checks the NLP's answer independently afterwards.
+
+    Returns
+    -------
+    (solution, t_star, (t_a, t_b), pairs)
+        The solve, its time, the interval it was solved on, the pairs it kept apart.
+    """
+    a, b, halvings = t_a, t_b, 0
+    while True:
+        try:
+            solution, t_star, pairs = _solve_termination_nlp(scenario, a, b)
+        except SolveError:
+            if halvings == MAX_HALVINGS:
+                raise
+            halvings += 1
+            b = (a + b) / 2  # the first half
+            continue
+        if t_star < b - END_TOL or b >= t_b:  # a contact inside, or the interval is done
+            return solution, t_star, (a, b), pairs
+        a, b = b, t_b  # free up to b: the contact lies after it
 
 
 def _require_apart(trajectory: Trajectory, dragon: Dragon, t_start: float) -> None:
