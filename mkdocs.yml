@@ -46,6 +46,7 @@ nav:
       - 4. Turning around: 04-turnaround.md
       - 5. The speed limit: 05-speed-limit.md
   - Your own variant: your-own-variant.md
+  - The result files (JSON schema): json-schema.md
   - How the formulation is built: architecture.md
   - Where the background paper goes wrong: paper-errors.md
 

@@ -67,7 +67,8 @@ def run(
             "corner": {"bench": found.corner[0], "corner": found.corner[1]},
             "edge": {"bench": found.edge[0], "edge": found.edge[1]},
             "exact_signed_distance_m": found.contact_gap,
-            "bench_numbering": "0 = the head bench, 1.. = body benches, 222 = the tail",
+            "bench_numbering": f"0 = the head bench, 1.. = body benches, "
+            f"{dragon.n_benches - 1} = the tail",
         },
         "certificate": {
             "no_contact_before_s": found.certificate.t_lo,

@@ -187,7 +187,6 @@ def shortest_section(shortest: Result) -> dict:
             "the separation multipliers ~0 show non-overlap is not the binding constraint",
         },
         "max_handle_speed_m_per_s": float(motion.speed.max()),
-        "contest_max_handle_speed_m_per_s": None,
         "independent_solver_disagreement": {
             k: shortest.checks[k] for k in ("position_m", "speed_m_per_s")
         },

@@ -96,15 +96,13 @@ class Task:
             if self.settings
             else None
         )
-        scenario = Dragon.from_fields(**own) if self.scenario is Dragon else self.scenario.from_flat(own)
-        return scenario, settings
+        if self.scenario is Dragon:
+            return Dragon.from_fields(**own), settings
+        return self.scenario.from_flat(own), settings
 
     def section(self, scenario: Any, settings: Any) -> dict[str, Any]:
         """The resolved values of every key: the ``scenario`` section of ``qN.json``."""
-        if self.scenario is Dragon:
-            values = dataclasses.asdict(scenario)
-        else:
-            values = scenario.as_flat()
+        values = dataclasses.asdict(scenario) if self.scenario is Dragon else scenario.as_flat()
         if settings is not None:
             values.update(dataclasses.asdict(settings))
         return {name: values[name] for name in self.specs()}

@@ -56,7 +56,11 @@ class Dragon:
     n_benches: int = field(
         default=223,
         metadata=spec(
-            "number of benches, head and tail included", low=2, high=MAX_BENCHES, kind=int
+            "number of benches, head and tail included",
+            low=2,
+            high=MAX_BENCHES,
+            low_open=False,
+            kind=int,
         ),
     )
     head_length: float = _length(3.41, "length of the head bench")
