@@ -3,9 +3,14 @@ site_description: >-
   The bench dragon of the modelling contest as CasADi/Ipopt NLPs, every number checked by an
   independent numpy method.
 docs_dir: docs
+# Pages as 02-termination.html, not 02-termination/index.html: the built site then works when
+# opened straight from disk (file://), as in a classroom without a server or a network.
+use_directory_urls: false
 
 theme:
   name: material
+  # No Google Fonts: the site must read without a network (system fonts instead).
+  font: false
   features:
     - navigation.sections
     - navigation.top
@@ -35,7 +40,9 @@ markdown_extensions:
 
 extra_javascript:
   - javascripts/mathjax.js
-  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+  # Vendored by `python -m experiments.vendor_docs_assets` (with its fonts and TeX extensions),
+  # so formulas render with no network.
+  - assets/mathjax/tex-mml-chtml.js
 
 nav:
   - Home: index.md
