@@ -1,7 +1,8 @@
 """The documentation cannot rot: its code runs, its outputs hold, its figures exist, it builds.
 
-* Every ```python block of ``docs/*.md`` runs. The blocks of one page run in
-  order in one fresh namespace (so a page may build on its earlier blocks), in
+* Every ```python block of ``docs/*.md`` (and of the README) runs, also one indented
+  inside an admonition such as an exercise's ``??? success "Answer"`` box. The blocks of
+  one page run in order in one fresh namespace (so a page may build on its earlier blocks), in
   a temporary working directory, with matplotlib's non-interactive backend.
 * A ```text block titled "Output" right after a python block
   (```` ```text title="Output" ````) is what that block prints. The test
@@ -37,7 +38,7 @@ SKIP_MARKER = "<!-- docs-test: skip -->"
 FRAGMENTS: set[tuple[str, str]] = set()
 """(page, start of the block's first line) of fragments that are compiled but not run."""
 
-FENCE = re.compile(r"^(?P<indent> {0,3})(?P<fence>`{3,}|~{3,})(?P<info>[^`\n]*)$")
+FENCE = re.compile(r"^(?P<indent> *)(?P<fence>`{3,}|~{3,})(?P<info>[^`\n]*)$")
 NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
 REL_TOL = ABS_TOL = 1e-6
 
@@ -52,11 +53,12 @@ def fenced_blocks(text: str) -> list[dict]:
             k += 1
             continue
         fence, info = opening["fence"], opening["info"].strip()
-        closing = re.compile(rf"^ {{0,3}}{fence[0]}{{{len(fence)},}}\s*$")
+        indent = len(opening["indent"])  # inside an admonition (``??? success``): indented
+        closing = re.compile(rf"^ {{0,{indent + 3}}}{fence[0]}{{{len(fence)},}}\s*$")
         before = next((line.strip() for line in reversed(lines[:k]) if line.strip()), "")
         body, k = [], k + 1
         while k < len(lines) and not closing.match(lines[k]):
-            body.append(lines[k])
+            body.append(lines[k][indent:] if lines[k][:indent].isspace() else lines[k].lstrip())
             k += 1
         blocks.append(
             {"info": info, "code": "\n".join(body) + "\n", "before": before, "line": k + 1}
