@@ -127,6 +127,18 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     _add_study(commands)
+    view = commands.add_parser(
+        "view",
+        help="an interactive viewer of q1, q2 or q4: one self-contained HTML file",
+        description=(
+            "Writes q1_viewer.html, q2_viewer.html or q4_viewer.html: the benches as "
+            "rectangles coloured by speed, a time slider with play/pause, a readout of every "
+            "bench on hover; q2 marks the contact, q4 draws the S-curve. No network needed: "
+            "the data and the script are inside the file."
+        ),
+    )
+    view.add_argument("which", choices=["q1", "q2", "q4"], help="which motion to view")
+    _add_common(view)
     animate.add_argument("which", choices=["q1", "q2", "q4"], help="which motion to animate")
     animate.add_argument(
         "--frames", type=int, default=80, help="number of frames, 2..2000 (default 80)"
@@ -227,6 +239,13 @@ def _run_task(args: argparse.Namespace, progress: Progress) -> None:
     """
     if args.task == "study":
         _run_study(args)
+        return
+    if args.task == "view":
+        from experiments import viewer
+
+        settings = viewer.ViewerSettings(args.which)
+        args.out.mkdir(exist_ok=True)
+        viewer.run(settings, args.out, progress)
         return
     if args.task == "animate":
         from experiments import animate
