@@ -58,7 +58,7 @@ def fenced_blocks(text: str) -> list[dict]:
         before = next((line.strip() for line in reversed(lines[:k]) if line.strip()), "")
         body, k = [], k + 1
         while k < len(lines) and not closing.match(lines[k]):
-            body.append(lines[k][indent:] if lines[k][:indent].isspace() else lines[k].lstrip())
+            body.append(lines[k][indent:] if not lines[k][:indent].strip() else lines[k].lstrip())
             k += 1
         blocks.append(
             {"info": info, "code": "\n".join(body) + "\n", "before": before, "line": k + 1}
