@@ -2,8 +2,9 @@
 
 ``python -m experiments.docs_figures [--results DIR]`` copies every figure that
 ``docs/`` shows from a results directory written by ``bench-dragon all`` (run
-it first), so no figure in the docs is drawn by hand. A figure the docs show
-that no script wrote is an error.
+it first) and the concept diagrams it draws itself (``experiments.concept_diagrams``),
+so no figure in the docs is drawn by hand. A figure the docs show that no script
+wrote is an error.
 """
 
 from __future__ import annotations
@@ -31,6 +32,9 @@ def refresh(results: Path, docs: Path = DOCS) -> list[str]:
     FileNotFoundError
         If a figure the docs show is not in ``results``.
     """
+    from experiments.concept_diagrams import draw_all
+
+    draw_all(results)  # the concept diagrams need no run: drawn fresh into the results
     missing = sorted(name for name in figures_shown(docs) if not (results / name).is_file())
     if missing:
         raise FileNotFoundError(
