@@ -62,8 +62,12 @@ def supported_times(head_speed: float, dragon: Dragon = CONTEST_DRAGON) -> tuple
       least as far out as the entry, where the nearest-root certificate of
       ``docs/01-coiling-in.md`` applies, and the head is less than that far
       along the out-spiral.
-    * Earliest: the tail's rear handle, at most v |t| + total link length
-      behind the entry, must stay within :data:`SPIRAL_ARC_LIMIT`.
+    * Earliest: by the same chord-shorter-than-arc argument the tail's rear
+      handle is at least v |t| + total link length behind the entry, never
+      less. The earliest time is where this lower bound reaches
+      :data:`SPIRAL_ARC_LIMIT`; the tail itself is then slightly further out,
+      by the links' arc-minus-chord excess (about d^3 / (24 r^2) per link:
+      under 1 mm in total for the contest's dragon and pitch, r ~ 230 m).
     """
     links = dragon.total_link_length
     return -(SPIRAL_ARC_LIMIT - links) / head_speed, links / head_speed
