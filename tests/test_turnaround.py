@@ -329,7 +329,7 @@ def test_times_outside_the_model_are_refused():
     assert latest == pytest.approx(DRAGON.total_link_length)  # 369.16 m at 1 m/s
     with pytest.raises(ValueError, match="tail's rear handle leaves the in-spiral"):
         turnaround_trajectory(np.array([0.0, latest + 1.0]))
-    with pytest.raises(ValueError, match="more than 100000 m out"):
+    with pytest.raises(ValueError, match="more than 2000 m out"):
         turnaround_trajectory(np.array([earliest - 1.0, 0.0]))
     with pytest.raises(ValueError, match="times"):
         turnaround_trajectory(np.array([]))
@@ -399,3 +399,12 @@ def test_shape_nlp_finds_the_closed_form_shortest_entry():
     assert found.disagreement <= 1e-9
     assert found.length == pytest.approx(curve.length, abs=1e-9)
     assert found.n_pairs > 0 and found.separation_multipliers_max <= 1e-6  # not binding
+
+
+@pytest.mark.parametrize(("pitch", "n_benches"), [(1.7, 223), (2.5, 40)])
+def test_the_earliest_supported_moment_is_solved_and_checked(pitch, n_benches):
+    """At the window's early end both solvers agree: the limit is what both were tested to."""
+    scenario = TurnaroundScenario(pitch=pitch, dragon=Dragon(n_benches=n_benches))
+    earliest, _ = scenario.supported_times()
+    result = scenario.motion([earliest, earliest / 2])
+    assert result.verified and result.checks["position_m"] <= POSITION_TOL

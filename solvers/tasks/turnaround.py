@@ -46,9 +46,12 @@ rounding level wherever the model is accepted (worst seen over 25 random admissi
 geometries and the boundary cases: 7e-12 m)."""
 SECANT_RISE_FLOOR = 1e-13
 """A secant whose chords differ by less (m) has converged; the guess then chord-corrects."""
-SPIRAL_ARC_LIMIT = 1.0e5
+SPIRAL_ARC_LIMIT = 2.0e3
 """Largest arc length (m) along either spiral, measured from the entry or exit, that
-the model supports: the spiral inversion is tested to machine precision up to here."""
+the model supports. The spiral inversion alone holds to machine precision much further
+(1e5 m), but the independent solver's Newton steps for the chain stop converging there
+(from about 3000 m out on the contest's in-spiral); up to 2000 m both are tested
+(``tests/test_turnaround.py``), and every reported motion is checked by both."""
 
 
 def supported_times(head_speed: float, dragon: Dragon = CONTEST_DRAGON) -> tuple[float, float]:
