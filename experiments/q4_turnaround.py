@@ -8,7 +8,7 @@ contest's question whether another ratio of the arcs gives a shorter curve.
 
 The summary is a dict of sections (``s_curve``, ``shortening``, ``motion``,
 ...), each made by one function, so that later studies (the smallest gap
-between benches over the motion, the shortest collision-free S-curve) are
+between benches over the motion, the shortest S-curve under the arc-fit assumption) are
 further sections with no change to the existing ones.
 """
 
@@ -146,7 +146,7 @@ def min_gap_section(found: Certificate, window: tuple[float, float]) -> dict:
 
 
 def shortest_section(shortest: Result) -> dict:
-    """The shortest S-curve inside the disc, entered further in, certified collision-free.
+    """The shortest S-curve under the arc-fit assumption, entered further in, certified free.
 
     Entering the S-curve at a point of the in-spiral inside the disc shortens
     it; the smaller arc shrinks too, until the head's bench no longer fits as

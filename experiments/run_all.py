@@ -81,7 +81,8 @@ def _answers(summaries: dict) -> list[str]:
         q4 = summaries["q4"]
         rows.append(
             f"| 4 | S-curve length {q4['s_curve']['length_m']:.6f} m, the same for every arc "
-            f"ratio; shortest collision-free {q4['shortest_collision_free']['length_m']:.6f} m |"
+            "ratio; shortest under the arc-fit assumption "
+            f"{q4['shortest_collision_free']['length_m']:.6f} m |"
         )
     if "q5" in summaries:
         rows.append(f"| 5 | largest head speed {summaries['q5']['max_head_speed']:.6f} m/s |")

@@ -1,4 +1,4 @@
-"""The shortest collision-free S-curve inside the disc, by the shape NLP, checked twice.
+"""The shortest S-curve inside the disc under the arc-fit assumption, by the shape NLP.
 
 The NLP (:mod:`formulation.turnaround_shape`) makes the entry angle a decision
 variable: minimise the S-curve's length subject to the dragon's chain at the
