@@ -108,17 +108,21 @@ def test_no_contact_case_gives_a_clear_message(pitch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("pitch", [0.45, 0.5])
-def test_pitches_where_ipopt_first_loses_feasibility_are_answered(pitch):
-    """From the scan interval's start Ipopt can stall in overlap (it did at these pitches).
+@pytest.mark.parametrize(("pitch", "speed"), [(0.45, 1.0), (0.5, 1.0), (0.5, 1.5), (0.61, 0.8)])
+def test_scan_intervals_where_ipopt_first_fails_are_answered(pitch, speed):
+    """From the scan interval's start Ipopt can stall in overlap, or end on a configuration
+    off the true chain (it did at these scenarios, the last two found by a study).
 
     The driver then halves the interval by the NLP alone; the answer must still be the
-    first contact: inside the certificate's bracket, exact gap 0, all free just before.
+    first contact: inside the certificate's bracket, exact gap 0, all free just before,
+    and at the moment the head speed predicts (the same configuration at v t).
     """
-    found = termination(pitch)
+    found = termination(pitch, head_speed=speed)
     cert = found.certificate
     assert cert.t_lo - AGREEMENT <= found.time <= cert.t_hi + AGREEMENT
-    gaps = exact_gaps(pitch, 1.0, 16.0, found.time)
+    gaps = exact_gaps(pitch, speed, 16.0, found.time)
     assert abs(gaps.min()) <= CONTACT
-    assert exact_gaps(pitch, 1.0, 16.0, found.time - 1e-3).min() > 0
+    assert exact_gaps(pitch, speed, 16.0, found.time - 1e-3).min() > 0
     assert found.bracket[1] - found.bracket[0] < 1.0  # it was halved
+    at_unit_speed = termination(pitch, head_speed=1.0).time if speed != 1.0 else found.time
+    assert found.time == pytest.approx(at_unit_speed / speed, abs=AGREEMENT)

@@ -208,11 +208,13 @@ def _latest_free_time(scenario: tuple, t_a: float, t_b: float):
 
     From a guess at the free start t_a, Ipopt can step t past the contact
     into overlap and stall there (``Infeasible_Problem_Detected``; seen at
-    pitch 0.5 m on the contest's dragon). The interval is then halved, using
-    the NLP alone: on the first half, an answer below the half's end is the
-    contact; an answer on the end means everything is free up to it, and the
-    contact lies in the second half. The certificate's bracket is not used
-    here, so it still checks the NLP's answer independently afterwards.
+    pitch 0.5 m on the contest's dragon), or reach the interval's end on a
+    configuration off the true chain (seen at pitch 0.61 m, 0.8 m/s, in a
+    study). The interval is then halved, using the NLP alone: on the first
+    half, an answer below the half's end is the contact; an answer on the end
+    means everything is free up to it, and the contact lies in the second
+    half. The certificate's bracket is not used here, so it still checks the
+    NLP's answer independently afterwards.
 
     Returns
     -------
@@ -223,13 +225,21 @@ def _latest_free_time(scenario: tuple, t_a: float, t_b: float):
     while True:
         try:
             solution, t_star, pairs = _solve_termination_nlp(scenario, a, b)
+            if b >= t_b and t_star >= b - END_TOL:
+                # "free to the end of the scan interval": but the interval was chosen because
+                # a contact lies in it, so Ipopt reached a configuration off the true chain
+                raise SolveError(
+                    f"termination: the NLP found no contact in [{a}, {b}] s, which holds one",
+                    solution.status,
+                    solution.residual,
+                )
         except SolveError:
             if halvings == MAX_HALVINGS:
                 raise
             halvings += 1
             b = (a + b) / 2  # the first half
             continue
-        if t_star < b - END_TOL or b >= t_b:  # a contact inside, or the interval is done
+        if t_star < b - END_TOL:  # a contact inside
             return solution, t_star, (a, b), pairs
         a, b = b, t_b  # free up to b: the contact lies after it
 
