@@ -279,7 +279,7 @@ def study(
         done = _resume(plan, out)
         _write_summary(plan, out, list(done.values()), workers, figure=False)
     pending = [row for row in plan.rows() if plan.key(row) not in done]
-    display = _Display(len(plan.rows()), len(done), progress)
+    display = _Display(len(plan.rows()), done.values(), progress)
 
     def finished(row: dict) -> None:
         done[plan.key(row)] = {name: row[name] for name in plan.columns()}
@@ -418,8 +418,10 @@ def _write_summary(
 class _Display:
     """One line on a stream: rows done of all, rows failed, elapsed and ETA."""
 
-    def __init__(self, total: int, already: int, stream: TextIO | None) -> None:
-        self.total, self.done, self.failed, self.stream = total, already, 0, stream
+    def __init__(self, total: int, already: Iterable[dict], stream: TextIO | None) -> None:
+        rows = list(already)
+        self.total, self.done, self.stream = total, len(rows), stream
+        self.failed = sum(1 for row in rows if row["error"])
         self.started, self.fresh = time.perf_counter(), 0
         self._show()
 

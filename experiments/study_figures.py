@@ -58,7 +58,7 @@ def _lines(ax, plan, rows: list[dict], answer: str) -> None:
             )
     if others:
         ax.legend(fontsize=7)
-    ax.set_xlabel(first)
+    ax.set_xlabel(_label(plan, first))
     ax.set_ylabel(answer)
 
 
@@ -69,23 +69,36 @@ def _heatmap(ax, fig, plan, rows: list[dict], answer: str) -> None:
     for row in rows:
         if not row["error"] and row[answer] is not None:
             values[ys.index(row[second]), xs.index(row[first])] = float(row[answer])
-    image = ax.imshow(
-        values,
-        origin="lower",
-        aspect="auto",
-        cmap="viridis",
-        extent=_extent(xs) + _extent(ys),
-    )
-    fig.colorbar(image, ax=ax, label=answer)
-    for row in rows:
-        if row["error"]:
-            ax.plot(row[first], row[second], "x", color="tab:red", ms=6)
-    ax.set_xlabel(first)
-    ax.set_ylabel(second)
+    mesh = ax.pcolormesh(_edges(xs), _edges(ys), values, cmap="viridis", shading="flat")
+    fig.colorbar(mesh, ax=ax, label=answer)
+    failed = [row for row in rows if row["error"]]
+    if failed:
+        ax.plot(
+            [row[first] for row in failed],
+            [row[second] for row in failed],
+            "x",
+            color="tab:red",
+            ms=6,
+            label="no answer (the row's error)",
+        )
+        ax.legend(loc="upper right", fontsize=7)
+    ax.set_yticks(ys)
+    ax.set_xlabel(_label(plan, first))
+    ax.set_ylabel(_label(plan, second))
 
 
-def _extent(values: list) -> list[float]:
-    """Cell edges around evenly or unevenly spaced values, for ``imshow``."""
+def _edges(values: list) -> np.ndarray:
+    """Cell edges halfway between values (evenly spaced or not), for ``pcolormesh``."""
     v = np.asarray(values, float)
-    half = (v[1] - v[0]) / 2 if v.size > 1 else 0.5
-    return [float(v[0] - half), float(v[-1] + half)]
+    if v.size == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    middle = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[v[0] - (middle[0] - v[0])], middle, [v[-1] + (v[-1] - middle[-1])]])
+
+
+def _label(plan, name: str) -> str:
+    """A field's name with its unit, from the task's specs."""
+    from experiments.tasks import BY_NAME
+
+    unit = BY_NAME[plan.task].specs()[name]["unit"]
+    return f"{name} ({unit})" if unit else name
