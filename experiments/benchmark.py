@@ -90,33 +90,51 @@ CASES: list[tuple[str, Callable[[], object], float | None, float]] = [
     (
         "task2: bench-dragon q2 end to end",
         _command("experiments.cli", "q2", "--quiet", "--out"),
-        5.0,
+        2.0,
         1,
     ),
     (
         "task3: bench-dragon q3 end to end (31-pitch sweep)",
         _command("experiments.cli", "q3", "--quiet", "--out"),
-        60.0,
+        8.0,
         0.6,
     ),
     ("task4: build NLP + solve + speeds (224 x 201)", _task4_nlp, 1.0, 1),
     (
         "task5: bench-dragon q5 end to end",
         _command("experiments.cli", "q5", "--quiet", "--out"),
-        30.0,
+        5.0,
         0.6,
     ),
     (
         "all: bench-dragon all end to end",
         _command("experiments.cli", "all", "--quiet", "--out"),
-        300.0,
+        25.0,
         0.2,
     ),
     (
         "task4: bench-dragon q4 end to end (certificates, shortest curve)",
         _command("experiments.cli", "q4", "--quiet", "--out"),
-        60.0,
+        6.0,
         0.6,
+    ),
+    (
+        "study: 50-variant q2 study, 2 workers",
+        _command(
+            "experiments.cli",
+            "study",
+            "q2",
+            "--vary",
+            "pitch=0.45:0.63:0.02",
+            "--vary",
+            "head_speed=0.8,1.0,1.2,1.4,1.6",
+            "--workers",
+            "2",
+            "--quiet",
+            "--out",
+        ),
+        60.0,
+        0.2,
     ),
 ]
 
@@ -152,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     for ours, plain, key in RATIOS:
         if ours in results and plain in results:
             ratio = results[ours]["median_s"] / results[plain]["median_s"]
-            print(f"ratio {key}: {ratio:.2f} (target <= 1)")
+            print(f"ratio {key}: {ratio:.2f} (target <= 0.7)")
             results[f"ratio_{key}"] = ratio
     if args.json:
         atomic_write_json(args.json, results)
