@@ -1,7 +1,7 @@
 """Task 5: the largest constant head speed for which no handle moves faster than the limit.
 
 The script only orchestrates: ``solvers.tasks.speed_limit`` finds the largest
-speed ratio over the turnaround's whole passage (scans, joint-crossing NLPs and
+speed ratio over the turnaround's supported window (scans, joint-crossing NLPs and
 maximisation NLPs), checks it with the independent numpy solver and computes
 the further evidence (where the peak is, the bench factors, a direct check at
 the answer's head speed, what sampling every 1 s or 0.1 s would have given,
@@ -202,7 +202,7 @@ def _overview(ax: plt.Axes, result: SpeedLimit) -> None:
     ax.set_xlim(*result.window)
     ax.set_xlabel("head's distance past the entry (m) = t at 1 m/s (s)")
     ax.set_ylabel("speed ratio (handle speed / head speed)")
-    ax.set_title(f"The whole passage: peak {result.peak.ratio:.6f}", fontsize=9)
+    ax.set_title(f"The supported window: peak {result.peak.ratio:.6f}", fontsize=9)
     ax.legend(loc="upper right", fontsize=7)
 
 

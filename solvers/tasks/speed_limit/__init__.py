@@ -20,7 +20,7 @@ handle k moves with speed
 where rho_k(sigma) is its speed at head speed 1 m/s with the head at sigma:
 the **speed ratio**. (The same from the implicit-function theorem: J_u du/dt =
 -J_t = -(v, 0, ..., 0) and J_u depends on the configuration only, so du/dt is
-linear in v.) Over the whole passage the fastest handle moves at v rho*,
+linear in v.) Over the supported window the fastest handle moves at v rho*,
 rho* = max over k and sigma of rho_k(sigma), and
 
     max head speed = limit / rho*.
@@ -291,7 +291,7 @@ def speed_limit(
     window
         The part of the passage that counts, ``(start, end)`` in s at 1 m/s
         (the head's distance past the entry, m); default
-        :func:`supported_window`, the whole passage the model supports.
+        :func:`supported_window`, the part of the passage the model supports.
     dragon
         The dragon.
     scan_step
