@@ -129,7 +129,12 @@ def arc_length(pitch: float, theta: np.ndarray) -> np.ndarray:
     numpy.ndarray
         ``(b/2) * (theta*sqrt(1+theta^2) + asinh(theta))`` with ``b = pitch/(2 pi)``.
     """
-    b = require_positive("pitch", pitch) / _TWO_PI
+    return arc_length_b(require_positive("pitch", pitch) / _TWO_PI, theta)
+
+
+def arc_length_b(b: float, theta: np.ndarray) -> np.ndarray:
+    """:func:`arc_length` for ``b = pitch / (2 pi)``, unchecked: for inner loops whose
+    caller has checked the pitch once."""
     th = np.asarray(theta, dtype=float)
     return 0.5 * b * (th * np.sqrt(1.0 + th * th) + np.arcsinh(th))
 

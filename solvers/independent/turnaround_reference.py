@@ -137,13 +137,13 @@ def spiral_angle(pitch: float, s: np.ndarray) -> np.ndarray:
     decrease monotonically and stop when they no longer do.
     """
     s = np.asarray(s, float)
-    b = pitch / (2 * math.pi)
+    b = require_positive("pitch", pitch) / (2 * math.pi)
     theta = np.sqrt(2 * s / b)
     for _ in range(_MAX_NEWTON):
-        step = (spiral.arc_length(pitch, theta) - s) / (b * np.sqrt(1 + theta * theta))
+        step = (spiral.arc_length_b(b, theta) - s) / (b * np.sqrt(1 + theta * theta))
         theta = theta - step
         if np.all(np.abs(step) <= 1e-15 * theta):
-            return theta - (spiral.arc_length(pitch, theta) - s) / (b * np.sqrt(1 + theta * theta))
+            return theta - (spiral.arc_length_b(b, theta) - s) / (b * np.sqrt(1 + theta * theta))
     raise RuntimeError("spiral arc length inversion did not converge")
 
 
