@@ -8,14 +8,16 @@ motions whose contact time or minimum gap is known by hand.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
 from formulation.dragon import Dragon
 from solvers.independent import reference
-from solvers.independent.certificate import certify, spiral_motion
+from solvers.independent.certificate import CertificateSettings, certify, spiral_motion
 from solvers.independent.rectangles import bench_corners, signed_distance
 
 DRAGON = Dragon()
@@ -146,7 +148,7 @@ def test_contest_certificate_record(contest):
 def test_yes_no_answer_without_locating(contest):
     """locate=False proves a contact with fewer motion calls; its bracket is still valid."""
     motion = spiral_motion(PITCH, SPEED, THETA_START, DRAGON)
-    quick = certify(motion, DRAGON, 0.0, 430.0, locate=False)
+    quick = certify(motion, DRAGON, 0.0, 430.0, CertificateSettings(locate=False))
     assert quick.contact
     assert quick.n_motion_calls < contest.n_motion_calls
     assert quick.t_lo <= contest.t_hi and quick.t_hi >= contest.t_lo
@@ -277,6 +279,35 @@ def test_side_by_side_minimum_gap_by_hand():
     assert 0.2 - 1e-4 - 1e-12 <= cert.min_gap_bound <= 0.2
 
 
+@pytest.mark.parametrize(
+    "motion",
+    [
+        line_motion(0.0, 0.7, 2 * TRIO.hole_offset + 1.1 * math.e, -0.4),  # head-on contact
+        line_motion(0.0, 0.0, 6.0, -1.0, offset=0.5),  # side by side, no contact
+    ],
+    ids=["contact", "near-miss"],
+)
+def test_motion_batch_changes_the_work_only(motion):
+    """Where the motion is computed does not change the certificate.
+
+    The line motions are closed-form, so their value at a time does not depend
+    on the other times of a call: one call per bisection level
+    (motion_batch = 0) and one call per round (motion_batch larger than any
+    round) must give the same certificate, only with more motion calls.
+    """
+    per_level = certify(motion, TRIO, 0.0, 12.0, CertificateSettings(motion_batch=0))
+    per_round = certify(motion, TRIO, 0.0, 12.0, CertificateSettings(motion_batch=10**9))
+    assert per_level.n_motion_calls > per_round.n_motion_calls
+    for f in dataclasses.fields(per_level):
+        if f.name in ("n_motion_calls", "seconds"):
+            continue
+        mine, theirs = getattr(per_level, f.name), getattr(per_round, f.name)
+        if isinstance(mine, np.ndarray):
+            np.testing.assert_array_equal(mine, theirs)
+        else:
+            assert mine == theirs, f.name
+
+
 def test_coarse_grid_is_refined_when_the_rates_peak_between_grid_points():
     """Reported speeds peak half way between the 4 s grid points: the search is redone at 2 s.
 
@@ -292,7 +323,7 @@ def test_coarse_grid_is_refined_when_the_rates_peak_between_grid_points():
         return x, y, vx, np.zeros_like(vx)
 
     # a loose gap_tol: a tight bound of a constant gap would need tiny intervals throughout
-    cert = certify(motion, TRIO, 0.0, 8.0, gap_tol=1.0)
+    cert = certify(motion, TRIO, 0.0, 8.0, CertificateSettings(gap_tol=1.0))
     assert not cert.contact
     assert cert.grid_step == 2.0 and cert.max_turn == 0.6
     assert cert.max_rate_ratio <= ALARM
@@ -308,32 +339,70 @@ def test_rates_that_never_settle_raise():
         return x, y, vx, np.zeros_like(vx)
 
     with pytest.raises(RuntimeError, match="midpoint"):
-        certify(motion, TRIO, 0.0, 40.0, gap_tol=1.0)
+        certify(motion, TRIO, 0.0, 40.0, CertificateSettings(gap_tol=1.0))
 
 
 # --------------------------------------------------------------------------- #
 # bad input
 # --------------------------------------------------------------------------- #
 @pytest.mark.parametrize(
-    ("kwargs", "name"),
+    ("t_start", "t_end", "name"),
     [
-        ({"t_start": 5.0, "t_end": 5.0}, "t_end"),
-        ({"t_start": 6.0, "t_end": 5.0}, "t_end"),
-        ({"t_start": math.nan}, "t_start"),
-        ({"t_end": math.inf}, "t_end"),
-        ({"time_tol": 0.0}, "time_tol"),
-        ({"time_tol": -1e-7}, "time_tol"),
-        ({"time_tol": math.nan}, "time_tol"),
-        ({"grid_step": 0.0}, "grid_step"),
-        ({"rate_margin": -0.1}, "rate_margin"),
-        ({"levels_per_round": 0}, "levels_per_round"),
+        (5.0, 5.0, "t_end"),
+        (6.0, 5.0, "t_end"),
+        (math.nan, 10.0, "t_start"),
+        (0.0, math.inf, "t_end"),
+        ("0", 10.0, "t_start"),
     ],
 )
-def test_bad_input_raises_value_error_naming_the_parameter(kwargs, name):
-    args = {"t_start": 0.0, "t_end": 10.0, **kwargs}
+def test_bad_interval_raises_value_error_naming_it(t_start, t_end, name):
     motion = line_motion(0.0, 0.0, 6.0, 0.0)
     with pytest.raises(ValueError, match=name):
-        certify(motion, TRIO, args.pop("t_start"), args.pop("t_end"), **args)
+        certify(motion, TRIO, t_start, t_end)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"time_tol": 0.0}, r"time_tol must be a finite number > 0 s"),
+        ({"time_tol": -1e-7}, r"time_tol must be a finite number > 0 s"),
+        ({"time_tol": math.nan}, r"time_tol must be a finite number > 0 s"),
+        ({"grid_step": 0.0}, r"grid_step must be a finite number > 0 s"),
+        ({"grid_step": math.inf}, r"grid_step must be a finite number > 0 s"),
+        ({"gap_tol": -1.0}, r"gap_tol must be a finite number > 0 m"),
+        ({"rate_margin": -0.1}, r"rate_margin must be a finite number > 0"),
+        ({"max_turn": 0.0}, r"max_turn must be a finite number > 0 rad"),
+        ({"near_gap": True}, r"near_gap must be a finite number > 0 m"),
+        ({"exact_below": "0.05"}, r"exact_below must be a finite number > 0 m"),
+        ({"levels_per_round": 0}, r"levels_per_round must be an integer in \[1, 12\]"),
+        ({"levels_per_round": 13}, r"levels_per_round must be an integer in \[1, 12\]"),
+        ({"levels_per_round": 6.0}, r"levels_per_round must be an integer in \[1, 12\]"),
+        ({"locate": 1}, r"locate must be True or False"),
+        ({"motion_batch": -1}, r"motion_batch must be an integer >= 0"),
+        ({"motion_batch": 2.5}, r"motion_batch must be an integer >= 0"),
+    ],
+)
+def test_bad_setting_raises_value_error_naming_it_and_its_range(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        CertificateSettings(**kwargs)
+
+
+def test_settings_document_every_field_and_revalidate_on_replace():
+    """Each field carries its unit, allowed range and meaning; replace() checks again."""
+    for f in dataclasses.fields(CertificateSettings):
+        assert {"unit", "range", "meaning"} <= set(f.metadata), f.name
+        assert f.metadata["meaning"], f.name
+    halved = dataclasses.replace(CertificateSettings(), grid_step=2.0)
+    assert halved.grid_step == 2.0 and halved.time_tol == CertificateSettings().time_tol
+    with pytest.raises(ValueError, match="grid_step"):
+        dataclasses.replace(CertificateSettings(), grid_step=-2.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        CertificateSettings().grid_step = 1.0  # type: ignore[misc]
+
+
+def test_settings_must_be_certificate_settings():
+    with pytest.raises(ValueError, match="settings"):
+        certify(line_motion(0.0, 0.0, 6.0, 0.0), TRIO, 0.0, 10.0, {"grid_step": 1.0})
 
 
 def test_motion_of_the_wrong_shape_raises():
@@ -343,3 +412,27 @@ def test_motion_of_the_wrong_shape_raises():
 
     with pytest.raises(ValueError, match="shape"):
         certify(motion, TRIO, 0.0, 10.0)
+
+
+# --------------------------------------------------------------------------- #
+# the dragon is any value with the bench geometry
+# --------------------------------------------------------------------------- #
+@dataclass(frozen=True)
+class PlainBenches:
+    """Not a Dragon: just the attributes the certificate reads (BenchGeometry)."""
+
+    n_benches: int
+    link_lengths: np.ndarray
+    width: float
+    hole_offset: float
+
+
+def test_any_bench_geometry_is_accepted():
+    """Three 2.2 m benches given as a plain value: the head-on contact at t* = e s again."""
+    h = 0.275
+    plain = PlainBenches(3, np.full(3, 2.2 - 2 * h), 0.3, h)
+    assert plain.link_lengths[0] == pytest.approx(LINK, abs=1e-15)
+    t_star = math.e
+    cert = certify(line_motion(0.0, 0.7, 2 * h + 1.1 * t_star, -0.4), plain, 0.0, 10.0)
+    assert cert.contact and cert.pair == (0, 2)
+    assert cert.t_lo - 1e-12 <= t_star <= cert.t_hi + 1e-12

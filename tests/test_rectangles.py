@@ -20,6 +20,7 @@ from formulation.dragon import Dragon
 from solvers.independent.rectangles import (
     CORNER_NAMES,
     EDGE_NAMES,
+    RectangleFrames,
     bench_corners,
     bench_frames,
     frames_from_corners,
@@ -211,6 +212,22 @@ def test_bench_corners_trailing_shape_and_frames():
     np.testing.assert_allclose(length, handle + 2 * dragon.hole_offset, atol=1e-12)
 
 
+def test_bench_shape_is_any_value_with_width_and_hole_offset():
+    """Not a Dragon: a plain value with the two attributes gives the same hand-derived bench."""
+
+    class Shape:
+        width = 0.4
+        hole_offset = 0.2
+
+    d, h, w = 1.0, Shape.hole_offset, Shape.width
+    corners = bench_corners(np.array([d, 0.0]), np.array([0.0, 0.0]), Shape())
+    expected = [[d + h, w / 2], [d + h, -w / 2], [-h, -w / 2], [-h, w / 2]]
+    np.testing.assert_allclose(corners[0], expected, atol=1e-15)
+    frames = bench_frames(np.array([d, 0.0]), np.array([0.0, 0.0]), Shape())
+    assert float(frames.half_u[0]) == pytest.approx(d / 2 + h, abs=1e-15)
+    assert float(frames.half_v[0]) == pytest.approx(w / 2, abs=1e-15)
+
+
 def test_bench_corners_bad_input():
     dragon = Dragon()
     with pytest.raises(ValueError, match="same shape"):
@@ -352,6 +369,34 @@ def test_broadcasting_and_shapes():
     grid = signed_distance(many[:, None], many[None, :])
     assert grid.distance.shape == (3, 3)
     np.testing.assert_allclose(grid.distance, grid.distance.T, atol=1e-12)
+
+
+@pytest.mark.parametrize("shape", [(3, 4000), (1, 20000), (20000,)])
+def test_separating_axis_gap_of_large_broadcast_batches(shape):
+    """Batches larger than one block, broadcast from a column of A's and a row of B's.
+
+    A and B are unit squares turned by the same angle phi, so in their common
+    frame the value is max(|dx'|, |dy'|) - 1 (the two axis pairs coincide),
+    with (dx', dy') the centre offset in that frame.
+    """
+    phi = 0.3
+    c, s = math.cos(phi), math.sin(phi)
+    rng = np.random.default_rng(7)
+    n_a, n_b = (1, shape[0]) if len(shape) == 1 else shape
+    a_pos = rng.uniform(-3, 3, size=(2, n_a, 1))
+    b_pos = rng.uniform(-3, 3, size=(2, 1, n_b))
+    if len(shape) == 1:
+        a_pos, b_pos = a_pos[:, 0], b_pos[:, 0]  # (2, 1) against (2, n)
+
+    def squares(pos):
+        return RectangleFrames(pos[0], pos[1], c, s, -s, c, 0.5, np.full(pos[0].shape, 0.5))
+
+    value = separating_axis_gap(squares(a_pos), squares(b_pos))
+    assert value.shape == shape
+    dx, dy = b_pos[0] - a_pos[0], b_pos[1] - a_pos[1]
+    along, across = dx * c + dy * s, -dx * s + dy * c
+    expected = np.maximum(np.abs(along), np.abs(across)) - 1.0
+    np.testing.assert_allclose(value, np.broadcast_to(expected, shape), atol=1e-12)
 
 
 def test_bad_corners_raise():

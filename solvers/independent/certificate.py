@@ -1,11 +1,15 @@
 """Certified first contact, or certified minimum gap, of the benches over a time interval.
 
 This is the project's independent check of the termination moment: plain numpy,
-no CasADi, and nothing from ``formulation/`` but the :class:`Dragon` value. It
-is generic over the motion: a callable ``motion(times) -> (x, y, vx, vy)`` gives
+no CasADi, and nothing from ``formulation/`` but its input checks
+(``formulation.validation``). The dragon is any value with the few attributes
+of :class:`BenchGeometry` (``formulation.dragon.Dragon`` is one). It is generic
+over the motion: a callable ``motion(times) -> (x, y, vx, vy)`` gives
 the positions (m) and velocities (m/s) of all handles, each of shape
 ``(n_handles, len(times))``; :func:`spiral_motion` builds one for coiling in
-along an Archimedean spiral from :mod:`solvers.independent.reference`.
+along an Archimedean spiral from :mod:`solvers.independent.reference`. The
+tuning values named below in double back-quotes (``near_gap``, ``rate_margin``,
+...) are the fields of :class:`CertificateSettings`.
 
 What is certified
 -----------------
@@ -123,17 +127,26 @@ Search
 ------
 [t_start, t_end] is cut into intervals of about ``grid_step``; all pairs are
 evaluated at their ends, and every (pair, interval) that is not certified is
-refined in rounds. A round computes the motion, in ONE ``motion`` call, at the
-equally spaced interior points of every open interval (as many as its open
-pairs are predicted to need, at most 2**levels_per_round - 1), then bisects
-each open (pair, interval) level by level with those positions: only the pairs
-that still fail are evaluated at the next midpoint, and a pair certified on an
-interval is never evaluated inside it again. The earliest evaluated time with
-l <= 0 (a proven contact) is kept and everything after it is dropped.
-Intervals that are proven free but not yet within ``gap_tol`` of the target
-wait until the end of the round: if a contact has been found by then they need
-no refinement. The rounds stop when the earliest open interval starts within
-``time_tol`` of the contact, or when nothing is open (no contact).
+refined in rounds. A round lays out equally spaced interior points in every
+open interval (as many as its open pairs are predicted to need, at most
+2**levels_per_round - 1), then bisects each open (pair, interval) level by
+level at those points: only the pairs that still fail are evaluated at the
+next midpoint, and a pair certified on an interval is never evaluated inside
+it again. The earliest evaluated time with l <= 0 (a proven contact) is kept
+and everything after it is dropped. Intervals that are proven free but not yet
+within ``gap_tol`` of the target wait until the end of the round: if a contact
+has been found by then they need no refinement. The rounds stop when the
+earliest open interval starts within ``time_tol`` of the contact, or when
+nothing is open (no contact).
+
+The motion at a point is computed when a level first needs it, one ``motion``
+call per level, except that once at most ``motion_batch`` of the round's
+points can still be needed, one call computes them all (a call costs about as
+much as that many extra points; the initial grid is one call). This decides
+the work only, not what is evaluated: for a motion whose value at a time does
+not depend on the other times of the call, the certificate is the same for
+every ``motion_batch``. (A motion solved by iteration until every time of the
+call has converged may differ in the last digits with the batch.)
 """
 
 from __future__ import annotations
@@ -143,19 +156,28 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
+from typing import Protocol
 
 import numpy as np
 
-from formulation.dragon import Dragon
+from formulation.validation import require_integer, require_number, require_positive
 from solvers.independent import reference
 from solvers.independent.rectangles import (
+    BenchShape,
     RectangleFrames,
     bench_corners,
     separating_axis_gap,
     signed_distance,
 )
 
-__all__ = ["Certificate", "Motion", "certify", "spiral_motion"]
+__all__ = [
+    "BenchGeometry",
+    "Certificate",
+    "CertificateSettings",
+    "Motion",
+    "certify",
+    "spiral_motion",
+]
 
 Motion = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
 """``motion(times) -> (x, y, vx, vy)``, each (n_handles, len(times)), in m and m/s."""
@@ -173,10 +195,149 @@ _TIERS = ("speed", "relative", "rigid")
 circle bound's rate, the rigid rate bounds the rate of l (see the module docstring)."""
 
 
+class BenchGeometry(BenchShape, Protocol):
+    """The dragon as the certificate sees it: a chain of rectangular benches.
+
+    ``formulation.dragon.Dragon`` has these attributes; so may any other value
+    (the certificate does not import the formulation). Bench j spans handles j
+    and j + 1, so there are ``n_benches + 1`` handles.
+    """
+
+    @property
+    def n_benches(self) -> int:
+        """Number of benches, head and tail included."""
+        ...
+
+    @property
+    def link_lengths(self) -> np.ndarray:
+        """Distance (m) of the two handles of each bench, shape ``(n_benches,)``."""
+        ...
+
+
+# --------------------------------------------------------------------------- #
+# settings
+# --------------------------------------------------------------------------- #
+def _positive(unit: str) -> Callable[[str, object], float]:
+    return lambda name, value: require_positive(name, value, unit)
+
+
+def _levels(name: str, value: object) -> int:
+    return require_integer(name, value, 1, 12)
+
+
+def _count(name: str, value: object) -> int:
+    return require_integer(name, value, 0)
+
+
+def _flag(name: str, value: object) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _setting(default, unit: str, allowed: str, meaning: str, check) -> dataclasses.Field:
+    """A settings field; ``metadata`` holds its unit, allowed range, meaning and check."""
+    metadata = {"unit": unit, "range": allowed, "meaning": meaning, "check": check}
+    return field(default=default, metadata=metadata)
+
+
+@dataclass(frozen=True)
+class CertificateSettings:
+    """Tuning of :func:`certify`: resolution, tolerances and safety margins.
+
+    Every field is checked when the settings are made (``ValueError`` naming
+    the field and its allowed range); the defaults are the ones the contest
+    tasks use. ``dataclasses.fields(CertificateSettings)[k].metadata`` gives
+    each field's ``unit``, ``range`` and ``meaning``. None of them weakens the
+    proof: they decide how much work it takes and how tight the reported
+    bounds are (``rate_margin`` and ``max_turn`` are the rate assumption's
+    safety factors; a too small value is caught by the midpoint checks).
+    """
+
+    grid_step: float = _setting(
+        4.0, "s", "(0, inf)", "length of the initial intervals", _positive("s")
+    )
+    """Length (s) of the initial intervals, > 0. Halved after a rate alarm."""
+    time_tol: float = _setting(
+        1e-7, "s", "(0, inf)", "largest width of the first-contact bracket", _positive("s")
+    )
+    """Largest width (s) of the first-contact bracket, > 0."""
+    gap_tol: float = _setting(
+        1e-4,
+        "m",
+        "(0, inf)",
+        "without contact, min_gap_bound is within this of the smallest evaluated exact gap",
+        _positive("m"),
+    )
+    """Without contact, ``min_gap_bound`` is within this (m, > 0) of the smallest
+    evaluated exact gap."""
+    rate_margin: float = _setting(
+        0.5, "1", "(0, inf)", "relative inflation of the rates", _positive("")
+    )
+    """Relative inflation of the rates over an interval, > 0 (see the module docstring)."""
+    max_turn: float = _setting(
+        1.2,
+        "rad",
+        "(0, inf)",
+        "largest turn of a bench over an interval where direction-based rates are used",
+        _positive("rad"),
+    )
+    """Largest turn (rad, > 0) of any bench over an interval on which the rates built
+    from velocity differences are used. Halved after a rate alarm."""
+    near_gap: float = _setting(
+        0.5, "m", "(0, inf)", "circle bound below which separating axes are used", _positive("m")
+    )
+    """Pairs whose circle bound is below this (m, > 0) get the separating-axis bound."""
+    exact_below: float = _setting(
+        0.05,
+        "m",
+        "(0, inf)",
+        "separating-axis bound below which the exact signed distance is computed",
+        _positive("m"),
+    )
+    """Pairs whose separating-axis bound is below this (m, > 0) also get the exact
+    signed distance (near misses and the history come from these)."""
+    levels_per_round: int = _setting(
+        6, "1", "[1, 12]", "largest number of bisections per round", _levels
+    )
+    """Largest number of bisections per round, an integer in [1, 12]."""
+    motion_batch: int = _setting(
+        256,
+        "1",
+        "[0, inf)",
+        "how many extra times one motion call is worth: a round computes the points it may "
+        "still need in one call once at most this many, else each level's midpoints",
+        _count,
+    )
+    """How many extra times one ``motion`` call is worth, an integer >= 0. A
+    round evaluates the motion only at the midpoints each bisection level
+    needs, except that once at most this many of its points can still be
+    needed, they are all computed in one call. A value at least the largest
+    round computes every round in one call. Only the work changes with it,
+    not what is evaluated where (see the module docstring)."""
+    locate: bool = _setting(
+        True,
+        "",
+        "True or False",
+        "bracket the first contact to time_tol (True) or stop at the first proven contact",
+        _flag,
+    )
+    """True: bracket the first contact to ``time_tol``. False: a yes/no answer (e.g.
+    for a search over the pitch): stop at the first proven contact found, with a
+    valid but possibly wide bracket (t_lo may be t_start, and ``min_gap_bound``
+    then the smallest gap at t_start); without contact the result is the same."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            object.__setattr__(self, f.name, f.metadata["check"](f.name, getattr(self, f.name)))
+
+
 # --------------------------------------------------------------------------- #
 # motion
 # --------------------------------------------------------------------------- #
-def spiral_motion(pitch: float, head_speed: float, theta_start: float, dragon: Dragon) -> Motion:
+def spiral_motion(
+    pitch: float, head_speed: float, theta_start: float, dragon: BenchGeometry
+) -> Motion:
     """Coiling in along the spiral r = b theta (b = pitch / 2 pi), by the reference solver.
 
     Parameters
@@ -187,7 +348,7 @@ def spiral_motion(pitch: float, head_speed: float, theta_start: float, dragon: D
         Speed of the head's front handle along the spiral (m/s), > 0.
     theta_start : float
         Polar angle of the head's front handle at t = 0 (rad), > 0.
-    dragon : Dragon
+    dragon : BenchGeometry
         Supplies the link lengths.
 
     Returns
@@ -273,8 +434,8 @@ class Certificate:
         Largest observed ratio of a midpoint rate to the inflated rate assumed
         for its interval (see the module docstring).
     grid_step, max_turn : float
-        The values the certificate was obtained with (the arguments, or
-        smaller after a rate alarm).
+        The settings' values the certificate was obtained with (smaller than
+        given after a rate alarm).
     """
 
     contact: bool
@@ -302,7 +463,7 @@ class Certificate:
 # --------------------------------------------------------------------------- #
 @dataclass(frozen=True)
 class _Benches:
-    """Bench data at a batch of times, flattened time-major (index time * n_benches + bench)."""
+    """Bench data at a batch of times, flattened bench-major (:meth:`index`)."""
 
     times: np.ndarray
     cx: np.ndarray
@@ -315,15 +476,83 @@ class _Benches:
     vcy: np.ndarray
     speed: np.ndarray  # |v_c|
     omega: np.ndarray  # angular velocity (rad/s, counter-clockwise > 0)
-    hx: np.ndarray  # handle positions, (n_times, n_handles)
+    hx: np.ndarray  # handle positions, (n_handles, n_times)
     hy: np.ndarray
     floor: np.ndarray  # eta, per time
     turn: np.ndarray  # largest |omega| over the benches, per time
 
+    def index(self, bench: np.ndarray, slot: np.ndarray) -> np.ndarray:
+        """Where bench ``bench`` at ``times[slot]`` is in the flattened arrays."""
+        return bench * self.times.size + slot
 
-def _bench_data(times: np.ndarray, state, dragon: Dragon) -> _Benches:
-    """Check the motion's output; derive centres, axes, radii and velocities of every bench."""
-    shape = (dragon.n_handles, times.size)
+
+@dataclass(frozen=True)
+class _MotionBatch:
+    """The checked output of one ``motion`` call: (n_handles, n_times) each."""
+
+    times: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    vx: np.ndarray
+    vy: np.ndarray
+
+    def benches(self, geometry: BenchGeometry) -> _Benches:
+        """Bench data at all the times."""
+        return _bench_data(self.times, self.x, self.y, self.vx, self.vy, geometry)
+
+
+class _RoundMotion:
+    """The motion over a round's time table, computed where the bisection needs it.
+
+    ``times`` are the round's computed points (slots 0..n-1). The motion of a
+    slot is computed once; :meth:`prepare` decides, before each level, which
+    slots one ``motion`` call covers.
+    """
+
+    def __init__(self, problem: _Problem, record: _Record, times: np.ndarray) -> None:
+        self.problem, self.record, self.times = problem, record, times
+        shape = (problem.geometry.n_benches + 1, times.size)
+        self.x, self.y, self.vx, self.vy = (np.empty(shape) for _ in range(4))
+        self.have = np.zeros(times.size, dtype=bool)
+
+    def prepare(self, state: _Bisection, slots: np.ndarray, limit: int) -> None:
+        """Compute the slots of the coming level's midpoints, or all it may still need.
+
+        All computed points inside the open items' intervals may still be
+        evaluated in this round; if at most ``limit`` of them are missing, one
+        call computes them all, else one call computes this level's midpoints.
+        """
+        _, parent, lo, hi = state.index
+        mid = slots[parent, (lo + hi) // 2]
+        if self.have[mid].all():
+            return
+        cover = np.zeros((slots.shape[0], slots.shape[1] + 1), dtype=np.int64)
+        np.add.at(cover, (parent, lo + 1), 1)  # the open intervals (lo, hi) of the items
+        np.add.at(cover, (parent, hi), -1)
+        inside = np.cumsum(cover, axis=1)[:, :-1] > 0
+        missing = self._missing(slots[inside & (slots >= 0)])
+        if missing.size > limit:
+            missing = self._missing(mid)
+        batch = _motion_at(self.problem, self.record, self.times[missing])
+        for name in ("x", "y", "vx", "vy"):
+            getattr(self, name)[:, missing] = getattr(batch, name)
+        self.have[missing] = True
+
+    def _missing(self, wanted: np.ndarray) -> np.ndarray:
+        """The slots among ``wanted`` not computed yet, sorted and distinct."""
+        mask = np.zeros(self.times.size, dtype=bool)
+        mask[wanted] = True
+        return np.flatnonzero(mask & ~self.have)
+
+    def benches(self, geometry: BenchGeometry, rows: np.ndarray) -> _Benches:
+        """Bench data at the (computed) slots ``rows``."""
+        x, y, vx, vy = self.x[:, rows], self.y[:, rows], self.vx[:, rows], self.vy[:, rows]
+        return _bench_data(self.times[rows], x, y, vx, vy, geometry)
+
+
+def _checked_motion(times: np.ndarray, state, geometry: BenchGeometry) -> _MotionBatch:
+    """Check the motion's output (shapes, finite values, benches of positive length)."""
+    shape = (geometry.n_benches + 1, times.size)
     arrays = []
     for name, a in zip(("x", "y", "vx", "vy"), state, strict=True):
         a = np.asarray(a, dtype=float)
@@ -331,53 +560,67 @@ def _bench_data(times: np.ndarray, state, dragon: Dragon) -> _Benches:
             raise ValueError(f"motion must return {name} of shape {shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"motion returned non-finite values in {name}")
-        arrays.append(np.ascontiguousarray(a.T))  # (n_times, n_handles)
-    x, y, vx, vy = arrays
-    dx, dy = x[:, :-1] - x[:, 1:], y[:, :-1] - y[:, 1:]
-    d = np.hypot(dx, dy)
-    if not np.all(d > 0):
+        arrays.append(a)
+    x, y = arrays[:2]
+    if not np.all((x[:-1] != x[1:]) | (y[:-1] != y[1:])):  # the bench length > 0
         raise ValueError("motion returned a bench whose two handles coincide")
+    return _MotionBatch(times, *arrays)
+
+
+def _bench_data(times, x, y, vx, vy, geometry: BenchGeometry) -> _Benches:
+    """Centres, axes, radii and velocities of every bench from the handles' (n_handles, n_times)."""
+    dx, dy = x[:-1] - x[1:], y[:-1] - y[1:]
+    d = np.hypot(dx, dy)
     ux, uy = dx / d, dy / d
-    half_u = 0.5 * d + dragon.hole_offset
-    omega = (ux * (vy[:, :-1] - vy[:, 1:]) - uy * (vx[:, :-1] - vx[:, 1:])) / d
-    vcx, vcy = 0.5 * (vx[:, :-1] + vx[:, 1:]), 0.5 * (vy[:, :-1] + vy[:, 1:])
+    half_u = 0.5 * d + geometry.hole_offset
+    omega = (ux * (vy[:-1] - vy[1:]) - uy * (vx[:-1] - vx[1:])) / d
+    vcx, vcy = 0.5 * (vx[:-1] + vx[1:]), 0.5 * (vy[:-1] + vy[1:])
     return _Benches(
         times=times,
-        cx=(0.5 * (x[:, :-1] + x[:, 1:])).ravel(),
-        cy=(0.5 * (y[:, :-1] + y[:, 1:])).ravel(),
+        cx=(0.5 * (x[:-1] + x[1:])).ravel(),
+        cy=(0.5 * (y[:-1] + y[1:])).ravel(),
         ux=ux.ravel(),
         uy=uy.ravel(),
         half_u=half_u.ravel(),
-        rho=np.hypot(half_u, 0.5 * dragon.width).ravel(),
+        rho=np.hypot(half_u, 0.5 * geometry.width).ravel(),
         vcx=vcx.ravel(),
         vcy=vcy.ravel(),
         speed=np.hypot(vcx, vcy).ravel(),
         omega=omega.ravel(),
         hx=x,
         hy=y,
-        floor=_RATE_FLOOR * np.max(np.hypot(vx, vy), axis=1),
-        turn=np.max(np.abs(omega), axis=1),
+        floor=_RATE_FLOOR * np.max(np.hypot(vx, vy), axis=0),
+        turn=np.max(np.abs(omega), axis=0),
     )
+
+
+_ENDS = ("low", "circle", "speed", "relative", "rigid", "floor", "turn")
+"""The rows of :class:`_Ends`."""
 
 
 @dataclass(frozen=True)
 class _Ends:
-    """Per (pair, time): bounds l and circle, the three rates, and per-time scales."""
+    """Per (pair, time): bounds l and circle, the three rates, and per-time scales.
 
-    low: np.ndarray
-    circle: np.ndarray
-    speed: np.ndarray  # |v_A| + |v_B|
-    relative: np.ndarray  # relative speed of the centres
-    rigid: np.ndarray  # rate of the gap
-    floor: np.ndarray
-    turn: np.ndarray  # largest |omega| over all benches
+    One (7, n) array, so that selecting items is one indexing operation.
+    """
+
+    data: np.ndarray
+
+    low = property(lambda self: self.data[0])
+    circle = property(lambda self: self.data[1])
+    speed = property(lambda self: self.data[2], doc="|v_A| + |v_B|")
+    relative = property(lambda self: self.data[3], doc="relative speed of the centres")
+    rigid = property(lambda self: self.data[4], doc="rate of the gap")
+    floor = property(lambda self: self.data[5], doc="eta")
+    turn = property(lambda self: self.data[6], doc="largest |omega| over all benches")
 
     def take(self, index) -> _Ends:
-        return _Ends(*(getattr(self, f.name)[index] for f in fields(self)))
+        return _Ends(self.data[:, index])
 
     @staticmethod
     def concat(parts: list[_Ends]) -> _Ends:
-        return _Ends(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(_Ends)))
+        return _Ends(np.concatenate([p.data for p in parts], axis=1))
 
 
 def _pair_rates(benches: _Benches, ia, ib, dx, dy, rho_a, rho_b) -> tuple[np.ndarray, ...]:
@@ -428,226 +671,76 @@ class _Open:
 
 
 # --------------------------------------------------------------------------- #
-# the search: bounds, certification and the running record
+# the search: what is fixed, and the running record
 # --------------------------------------------------------------------------- #
-@dataclass
-class _Search:
-    """Settings and running record of one :func:`certify` run."""
+@dataclass(frozen=True)
+class _Problem:
+    """What one search attempt works with and never changes."""
 
-    dragon: Dragon
-    near_gap: float
-    exact_below: float
-    gap_tol: float
-    rate_margin: float
-    max_turn: float
-    first: np.ndarray = field(init=False)
-    second: np.ndarray = field(init=False)
-    contact_time: float = math.inf
+    motion: Motion
+    geometry: BenchGeometry
+    settings: CertificateSettings
+    first: np.ndarray  # bench i of every non-adjacent pair (i, j), j >= i + 2
+    second: np.ndarray  # bench j
+
+    @staticmethod
+    def make(motion: Motion, geometry: BenchGeometry, settings: CertificateSettings) -> _Problem:
+        first, second = np.triu_indices(geometry.n_benches, k=2)
+        return _Problem(motion, geometry, settings, first, second)
+
+
+@dataclass
+class _Record:
+    """Running record of one search attempt: what is proven and what was evaluated."""
+
+    contact_time: float = math.inf  # earliest evaluated time with l <= 0
     contact_pair: int = -1
-    best_exact: float = math.inf
+    best_exact: float = math.inf  # smallest exact gap evaluated
     n_evaluations: int = 0
     n_calls: int = 0
     max_rate_ratio: float = 0.0
-    certified: list = field(default_factory=list)  # (t_a, bound) arrays
-    waiting: list = field(default_factory=list)  # (_Open, bound): apart, not yet tight
-    exact: list = field(default_factory=list)  # (t, pair, gap) arrays
-    history: list = field(default_factory=list)  # (t, min l) arrays
+    certified: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # (t_a, bound)
+    waiting: list[tuple[_Open, np.ndarray]] = field(default_factory=list)  # apart, not yet tight
+    exact: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
+    history: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # (t, min l)
 
-    def __post_init__(self) -> None:
-        self.first, self.second = np.triu_indices(self.dragon.n_benches, k=2)
+    @property
+    def found_contact(self) -> bool:
+        return self.contact_time < math.inf
 
-    def motion_at(self, motion: Motion, times: np.ndarray) -> _Benches:
-        self.n_calls += 1
-        return _bench_data(times, motion(times), self.dragon)
-
-    # ----- lower bounds at one time ------------------------------------------
-    def evaluate(
-        self, benches: _Benches, pair: np.ndarray, slot: np.ndarray, ia, ib, far=None
-    ) -> _Ends:
-        """Bounds and rates of ``pair`` at ``benches.times[slot]``; ia, ib index the benches.
-
-        Pairs whose circle bound exceeds ``far`` (per time, optional) get the
-        direction-based rates inf (valid, useless): the speed rate suffices for them.
-        """
-        dx = benches.cx[ib] - benches.cx[ia]
-        dy = benches.cy[ib] - benches.cy[ia]
-        rho_a, rho_b = benches.rho[ia], benches.rho[ib]
-        circle = np.hypot(dx, dy) - rho_a - rho_b
-        low = self._lower_bounds(benches, pair, slot, ia, ib, dx, dy, circle)
-        self.n_evaluations += pair.size
-        self._record(benches, pair, slot, low)
-        speed = benches.speed[ia] + benches.speed[ib]
-        relative, rigid = np.full(pair.size, np.inf), np.full(pair.size, np.inf)
-        k = slice(None) if far is None else np.flatnonzero(circle <= far[slot])
-        relative[k], rigid[k] = _pair_rates(benches, ia[k], ib[k], dx[k], dy[k], rho_a[k], rho_b[k])
-        return _Ends(low, circle, speed, relative, rigid, benches.floor[slot], benches.turn[slot])
-
-    def _lower_bounds(self, benches, pair, slot, ia, ib, dx, dy, circle) -> np.ndarray:
-        """l: the circle bound, by separating axes where near, exact where small.
-
-        A bound below the best exact gap so far is made exact, so that bounds
-        over intervals can reach best_exact - gap_tol (the target without
-        contact); the smallest bound of every call is made exact, which keeps
-        best_exact an upper bound of the smallest gap.
-        """
-        low = circle.copy()
-        finite = self.best_exact < math.inf
-        limit = max(self.near_gap, self.best_exact) if finite else self.near_gap
-        near = np.flatnonzero(circle <= limit)
-        axis = self._axis_gap(benches, ia[near], ib[near], dx[near], dy[near])
-        low[near] = np.maximum(circle[near], axis)
-        if pair.size:
-            k = int(np.argmin(low))
-            self._exact(benches, pair[k : k + 1], slot[k : k + 1])
-        more = np.flatnonzero((circle > limit) & (circle <= self.best_exact))
-        if more.size:  # first call, every pair farther apart than near_gap
-            extra = self._axis_gap(benches, ia[more], ib[more], dx[more], dy[more])
-            low[more] = np.maximum(circle[more], extra)
-            near, axis = np.concatenate([near, more]), np.concatenate([axis, extra])
-        exact = near[axis <= max(self.exact_below, self.best_exact)]
-        if exact.size:
-            low[exact] = self._exact(benches, pair[exact], slot[exact])
-        return low
-
-    def _axis_gap(self, benches: _Benches, ia, ib, dx, dy) -> np.ndarray:
-        """Separating-axis value, with A's centre as the origin (better rounding)."""
-        half_v = 0.5 * self.dragon.width
-
-        def frame(i, cx, cy) -> RectangleFrames:
-            ux, uy = benches.ux[i], benches.uy[i]
-            return RectangleFrames(cx, cy, ux, uy, -uy, ux, benches.half_u[i], half_v)
-
-        zero = np.zeros_like(dx)
-        return separating_axis_gap(frame(ia, zero, zero), frame(ib, dx, dy))
-
-    def _exact(self, benches: _Benches, pair: np.ndarray, slot: np.ndarray) -> np.ndarray:
-        corners = []
-        for bench in (self.first[pair], self.second[pair]):
-            x = np.stack([benches.hx[slot, bench], benches.hx[slot, bench + 1]])
-            y = np.stack([benches.hy[slot, bench], benches.hy[slot, bench + 1]])
-            corners.append(bench_corners(x, y, self.dragon)[0])
-        gap = signed_distance(corners[0], corners[1]).distance
-        self.exact.append((benches.times[slot], pair, gap))
-        self.best_exact = min(self.best_exact, float(gap.min()))
-        return gap
-
-    def _record(self, benches: _Benches, pair, slot, low) -> None:
-        """History (smallest l per evaluated time) and the earliest proven contact."""
-        mins = np.full(benches.times.size, np.inf)
-        np.minimum.at(mins, slot, low)
-        used = np.isfinite(mins)
-        self.history.append((benches.times[used], mins[used]))
-        hit = np.flatnonzero(low <= 0.0)
-        if hit.size:
-            t = benches.times[slot[hit]]
-            k = int(np.argmin(t))
-            if t[k] < self.contact_time:
-                self.contact_time = float(t[k])
-                self.contact_pair = int(pair[hit[k]])
-
-    # ----- rates and bounds over intervals -----------------------------------
-    def _rate(self, tier: str, a: _Ends, b: _Ends, h: np.ndarray, k=slice(None)) -> np.ndarray:
-        """R_h of one tier over intervals of length h (items k); nan where it may not be used."""
-        mu = self.rate_margin
-        ra, rb = getattr(a, tier)[k], getattr(b, tier)[k]
-        floor = np.maximum(a.floor[k], b.floor[k])
-        top = np.maximum(ra, rb)
-        with np.errstate(invalid="ignore"):  # inf - inf: not usable
-            usable = np.abs(ra - rb) <= _VARIATION * top + floor
-        if tier != "speed":  # built from velocity differences: only while benches turn little
-            usable &= (1.0 + mu) * np.maximum(a.turn[k], b.turn[k]) * h <= self.max_turn
-        return np.where(usable, (1.0 + mu) * top + mu * floor, np.nan)
-
-    def target(self) -> float:
+    def target(self, gap_tol: float) -> float:
         """Smallest bound accepted: 0 after a contact, else the best exact gap - gap_tol."""
-        if self.contact_time < math.inf:
+        if self.found_contact:
             return 0.0
-        return max(0.0, self.best_exact - self.gap_tol)
+        return max(0.0, self.best_exact - gap_tol)
 
-    def settle(self, items: _Open) -> np.ndarray:
-        """Certify what can be; record it; return the indices of the items left open.
 
-        The tiers are tried in turn, each only where the previous ones failed.
-        Items proven apart but not yet within ``gap_tol`` of the target wait
-        (see :meth:`release`).
-        """
-        a, b = items.a, items.b
-        h = items.t_b - items.t_a
-        target = self.target()
-        apart = (a.low > 0.0) & (b.low > 0.0)
-        bound = np.full(h.size, -np.inf)
-        todo = slice(None)  # all items for the first tier, then those still failing
-        for tier in _TIERS:
-            ends = (a.low, b.low) if tier == "rigid" else (a.circle, b.circle)
-            rate = self._rate(tier, a, b, h[todo], todo)
-            here = 0.5 * (ends[0][todo] + ends[1][todo] - rate * h[todo])
-            bound[todo] = np.fmax(bound[todo], here)
-            todo = np.flatnonzero(apart & ~(bound >= target))
-            if todo.size == 0:
-                break
-        positive = apart & (bound > 0.0)
-        done = positive & (bound >= target)
-        self.certified.append((items.t_a[done], bound[done]))
-        wait = np.flatnonzero(positive & ~done)
-        if wait.size:
-            self.waiting.append((items.take(wait), bound[wait]))
-        return np.flatnonzero(~positive & (items.t_a < self.contact_time))
+@dataclass(frozen=True)
+class _Bisection:
+    """Open (pair, interval) items inside one round, intervals as indices into its time table.
 
-    def release(self, items: _Open) -> _Open:
-        """Settle the waiting items after a stage; return ``items`` with those to refine.
+    ``index`` is (4, n): pair, parent, lo, hi; the interval of item k is
+    ``table[parent[k], lo[k]] .. table[parent[k], hi[k]]``; ``a`` and ``b``
+    are the end data at lo and at hi.
+    """
 
-        A waiting item is certified if a contact has been found meanwhile (then
-        only a positive bound is needed before it) or if its bound now reaches
-        the target; otherwise it is refined like any open item.
-        """
-        if not self.waiting:
-            return items
-        waiting = _Open.concat([w[0] for w in self.waiting])
-        bound = np.concatenate([w[1] for w in self.waiting])
-        self.waiting = []
-        early = waiting.t_a < self.contact_time
-        ok = early & (bound >= self.target())
-        self.certified.append((waiting.t_a[ok], bound[ok]))
-        return _Open.concat([items, waiting.take(np.flatnonzero(early & ~ok))])
+    index: np.ndarray
+    a: _Ends
+    b: _Ends
 
-    def depth(self, items: _Open, levels: int) -> np.ndarray:
-        """Predicted bisections (1..levels) each open item needs to be certified.
+    pair = property(lambda self: self.index[0])
+    parent = property(lambda self: self.index[1])
 
-        A piece of width w next to the lower end passes a tier if
-        2 (l_min - target) > R_h w; the direction-based tiers also need
-        (1 + mu) turn w <= max_turn.
-        """
-        a, b = items.a, items.b
-        h = items.t_b - items.t_a
-        target = self.target()
-        grow = 1.0 + self.rate_margin
-        with np.errstate(divide="ignore", invalid="ignore"):
-            w_turn = self.max_turn / (grow * np.maximum(a.turn, b.turn))
-            width = np.full(h.size, np.nan)
-            for tier in _TIERS:
-                ends = (a.low, b.low) if tier == "rigid" else (a.circle, b.circle)
-                rate = self._rate(tier, a, b, np.zeros_like(h))  # as if short enough
-                need = 2.0 * (np.minimum(*ends) - target) / rate
-                width = np.fmax(width, need if tier == "speed" else np.minimum(need, w_turn))
-            width = np.where(np.isnan(width), 0.5 * h, np.maximum(width, 0.0))
-            d = np.ceil(np.log2(h / width))
-        return np.clip(np.nan_to_num(d, nan=levels, posinf=levels), 1, levels).astype(np.int64)
+    def take(self, index) -> _Bisection:
+        return _Bisection(self.index[:, index], self.a.take(index), self.b.take(index))
 
-    def check_midpoint(self, a: _Ends, b: _Ends, h: np.ndarray, mid: _Ends) -> None:
-        """Rates at midpoints must stay well below the inflated rates usable for h.
-
-        Raises ``_RateAlarmError`` if a midpoint rate exceeds the larger end value
-        by more than half the margin (see the module docstring).
-        """
-        for tier in _TIERS:
-            assumed = self._rate(tier, a, b, h)
-            ok = np.isfinite(assumed) & (assumed > 0)
-            if np.any(ok):
-                ratio = float(np.max(getattr(mid, tier)[ok] / assumed[ok]))
-                self.max_rate_ratio = max(self.max_rate_ratio, ratio)
-        alarm = (1.0 + 0.5 * self.rate_margin) / (1.0 + self.rate_margin)
-        if self.max_rate_ratio > alarm:
-            raise _RateAlarmError(self.max_rate_ratio, alarm)
+    @staticmethod
+    def concat(parts: list[_Bisection]) -> _Bisection:
+        return _Bisection(
+            np.concatenate([p.index for p in parts], axis=1),
+            _Ends.concat([p.a for p in parts]),
+            _Ends.concat([p.b for p in parts]),
+        )
 
 
 class _RateAlarmError(RuntimeError):
@@ -659,34 +752,358 @@ class _RateAlarmError(RuntimeError):
 
 
 # --------------------------------------------------------------------------- #
+# lower bounds at one time
+# --------------------------------------------------------------------------- #
+def _motion_at(problem: _Problem, record: _Record, times: np.ndarray) -> _MotionBatch:
+    record.n_calls += 1
+    return _checked_motion(times, problem.motion(times), problem.geometry)
+
+
+def _evaluate(
+    problem: _Problem,
+    record: _Record,
+    benches: _Benches,
+    pair: np.ndarray,
+    slot: np.ndarray,
+    ia: np.ndarray,
+    ib: np.ndarray,
+    far: np.ndarray | None = None,
+    out: np.ndarray | None = None,
+) -> _Ends:
+    """Bounds and rates of ``pair`` at ``benches.times[slot]``; ia, ib index the benches.
+
+    Pairs whose circle bound exceeds ``far`` (per time, optional) get the
+    direction-based rates inf (valid, useless): the speed rate suffices for them.
+    The result is written into ``out`` (7, n) if given.
+    """
+    dx = benches.cx[ib] - benches.cx[ia]
+    dy = benches.cy[ib] - benches.cy[ia]
+    rho_a, rho_b = benches.rho[ia], benches.rho[ib]
+    circle = np.hypot(dx, dy) - rho_a - rho_b
+    low = _lower_bounds(problem, record, benches, pair, slot, ia, ib, dx, dy, circle)
+    record.n_evaluations += pair.size
+    _record_bounds(record, benches, pair, slot, low)
+    data = np.empty((len(_ENDS), pair.size)) if out is None else out
+    data[0], data[1] = low, circle
+    np.add(benches.speed[ia], benches.speed[ib], out=data[2])
+    data[5], data[6] = benches.floor[slot], benches.turn[slot]
+    if far is None:
+        data[3], data[4] = _pair_rates(benches, ia, ib, dx, dy, rho_a, rho_b)
+    else:
+        data[3:5] = np.inf
+        k = np.flatnonzero(circle <= far[slot])
+        data[3, k], data[4, k] = _pair_rates(
+            benches, ia[k], ib[k], dx[k], dy[k], rho_a[k], rho_b[k]
+        )
+    return _Ends(data)
+
+
+def _lower_bounds(problem, record, benches, pair, slot, ia, ib, dx, dy, circle) -> np.ndarray:
+    """l: the circle bound, by separating axes where near, exact where small.
+
+    A bound below the best exact gap so far is made exact, so that bounds
+    over intervals can reach best_exact - gap_tol (the target without
+    contact); the smallest bound of every call is made exact first, which
+    keeps best_exact an upper bound of the smallest gap.
+    """
+    settings = problem.settings
+    width = problem.geometry.width
+    low = circle.copy()
+    finite = record.best_exact < math.inf
+    limit = max(settings.near_gap, record.best_exact) if finite else settings.near_gap
+    near = np.flatnonzero(circle <= limit)
+    axis = _axis_gap(benches, width, ia[near], ib[near], dx[near], dy[near])
+    low[near] = np.maximum(circle[near], axis)
+    if pair.size == 0:
+        return low
+    k = int(np.argmin(low))
+    if finite:
+        # Recording the smallest bound's exact gap can only lower best_exact, so the pairs
+        # to make exact after it are among ``candidate`` (chosen with the current value):
+        # one signed-distance call serves both. Pairs beyond limit >= best_exact never are.
+        candidate = axis <= max(settings.exact_below, record.best_exact)
+        both = np.concatenate([[k], near[candidate]])
+        gaps = _exact_gaps(problem, benches, pair[both], slot[both])
+        _note_exact(record, benches.times[slot[k : k + 1]], pair[k : k + 1], gaps[:1])
+        pick = axis[candidate] <= max(settings.exact_below, record.best_exact)
+        exact = near[candidate][pick]
+        if exact.size:
+            low[exact] = gaps[1:][pick]
+            _note_exact(record, benches.times[slot[exact]], pair[exact], low[exact])
+        return low
+    # the first evaluation: no exact gap known yet
+    _exact(problem, record, benches, pair[k : k + 1], slot[k : k + 1])
+    more = np.flatnonzero((circle > limit) & (circle <= record.best_exact))
+    if more.size:  # every pair farther apart than near_gap
+        extra = _axis_gap(benches, width, ia[more], ib[more], dx[more], dy[more])
+        low[more] = np.maximum(circle[more], extra)
+        near, axis = np.concatenate([near, more]), np.concatenate([axis, extra])
+    exact = near[axis <= max(settings.exact_below, record.best_exact)]
+    if exact.size:
+        low[exact] = _exact(problem, record, benches, pair[exact], slot[exact])
+    return low
+
+
+def _axis_gap(benches: _Benches, width: float, ia, ib, dx, dy) -> np.ndarray:
+    """Separating-axis value, with A's centre as the origin (better rounding)."""
+    half_v = 0.5 * width
+
+    def frame(i, cx, cy) -> RectangleFrames:
+        ux, uy = benches.ux[i], benches.uy[i]
+        return RectangleFrames(cx, cy, ux, uy, -uy, ux, benches.half_u[i], half_v)
+
+    zero = np.zeros_like(dx)
+    return separating_axis_gap(frame(ia, zero, zero), frame(ib, dx, dy))
+
+
+def _exact_gaps(
+    problem: _Problem, benches: _Benches, pair: np.ndarray, slot: np.ndarray
+) -> np.ndarray:
+    """Exact signed distance of ``pair`` at ``benches.times[slot]`` (each pair on its own)."""
+    corners = []
+    for bench in (problem.first[pair], problem.second[pair]):
+        x = np.stack([benches.hx[bench, slot], benches.hx[bench + 1, slot]])
+        y = np.stack([benches.hy[bench, slot], benches.hy[bench + 1, slot]])
+        corners.append(bench_corners(x, y, problem.geometry)[0])
+    return signed_distance(corners[0], corners[1]).distance
+
+
+def _note_exact(record: _Record, times: np.ndarray, pair: np.ndarray, gap: np.ndarray) -> None:
+    record.exact.append((times, pair, gap))
+    record.best_exact = min(record.best_exact, float(gap.min()))
+
+
+def _exact(
+    problem: _Problem, record: _Record, benches: _Benches, pair: np.ndarray, slot: np.ndarray
+) -> np.ndarray:
+    """Exact signed distance of ``pair`` at ``benches.times[slot]``, recorded."""
+    gap = _exact_gaps(problem, benches, pair, slot)
+    _note_exact(record, benches.times[slot], pair, gap)
+    return gap
+
+
+def _record_bounds(record: _Record, benches: _Benches, pair, slot, low) -> None:
+    """History (smallest l per evaluated time) and the earliest proven contact."""
+    mins = np.full(benches.times.size, np.inf)
+    np.minimum.at(mins, slot, low)
+    used = np.isfinite(mins)
+    record.history.append((benches.times[used], mins[used]))
+    hit = np.flatnonzero(low <= 0.0)
+    if hit.size:
+        t = benches.times[slot[hit]]
+        k = int(np.argmin(t))
+        if t[k] < record.contact_time:
+            record.contact_time = float(t[k])
+            record.contact_pair = int(pair[hit[k]])
+
+
+# --------------------------------------------------------------------------- #
+# rates and bounds over intervals
+# --------------------------------------------------------------------------- #
+@dataclass(frozen=True)
+class _Scales:
+    """What every rate tier of a set of intervals needs besides the rates at the ends.
+
+    Attributes
+    ----------
+    floor : numpy.ndarray
+        eta of each interval: the larger of its ends' floors.
+    slow : numpy.ndarray of bool
+        Whether no bench turns by more than ``max_turn`` over the interval,
+        (1 + mu) max(turn_0, turn_1) h <= max_turn: the condition for the
+        direction-based tiers.
+    """
+
+    floor: np.ndarray
+    slow: np.ndarray | None  # None: not needed (the speed tier only)
+
+    @staticmethod
+    def of(settings: CertificateSettings, a: _Ends, b: _Ends, h: np.ndarray) -> _Scales:
+        turn = (1.0 + settings.rate_margin) * np.maximum(a.turn, b.turn) * h
+        return _Scales(np.maximum(a.floor, b.floor), turn <= settings.max_turn)
+
+    def take(self, index) -> _Scales:
+        return _Scales(self.floor[index], None if self.slow is None else self.slow[index])
+
+
+def _interval_rate(
+    settings: CertificateSettings, tier: str, a: _Ends, b: _Ends, scales: _Scales, k=slice(None)
+) -> np.ndarray:
+    """R_h of one tier over the intervals of items k; nan where it may not be used.
+
+    ``scales`` are those of the items k already (``slow`` may be None for the
+    speed tier, which does not depend on directions).
+    """
+    mu = settings.rate_margin
+    ra, rb = getattr(a, tier)[k], getattr(b, tier)[k]
+    top = np.maximum(ra, rb)
+    with np.errstate(invalid="ignore"):  # inf - inf: not usable
+        usable = np.abs(ra - rb) <= _VARIATION * top + scales.floor
+    if tier != "speed":  # built from velocity differences: only while benches turn little
+        usable &= scales.slow
+    rate = (1.0 + mu) * top
+    rate += mu * scales.floor
+    rate[~usable] = np.nan
+    return rate
+
+
+def _interval_bounds(
+    settings: CertificateSettings, items: _Open, target: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Lower bound of the gap over each item's interval, and whether both ends are apart.
+
+    The tiers are tried in turn, each only where the previous ones did not
+    reach ``target``; -inf where none may be used.
+    """
+    a, b = items.a, items.b
+    h = items.t_b - items.t_a
+    apart = (a.low > 0.0) & (b.low > 0.0)
+    floor = np.maximum(a.floor, b.floor)
+    bound = a.circle + b.circle  # the speed tier, for all items
+    bound -= _interval_rate(settings, "speed", a, b, _Scales(floor, None)) * h
+    bound *= 0.5
+    np.fmax(bound, -np.inf, out=bound)  # nan (tier not usable) becomes -inf
+    todo = np.flatnonzero(apart & ~(bound >= target))
+    if todo.size:
+        # the direction-based tiers, for the items still failing
+        ht = h[todo]
+        turn = (1.0 + settings.rate_margin) * np.maximum(a.turn[todo], b.turn[todo]) * ht
+        scales = _Scales(floor[todo], turn <= settings.max_turn)
+        for tier in _TIERS[1:]:
+            ends = (a.low, b.low) if tier == "rigid" else (a.circle, b.circle)
+            rate = _interval_rate(settings, tier, a, b, scales, todo)
+            here = 0.5 * (ends[0][todo] + ends[1][todo] - rate * ht)
+            bound[todo] = np.fmax(bound[todo], here)
+            failing = apart[todo] & ~(bound[todo] >= target)
+            todo = todo[failing]
+            if todo.size == 0:
+                break
+            ht, scales = ht[failing], scales.take(failing)
+    return bound, apart
+
+
+def _settle(settings: CertificateSettings, record: _Record, items: _Open) -> np.ndarray:
+    """Certify what can be; record it; return the indices of the items left open.
+
+    Items proven apart but not yet within ``gap_tol`` of the target wait
+    (see :func:`_release`).
+    """
+    target = record.target(settings.gap_tol)
+    bound, apart = _interval_bounds(settings, items, target)
+    positive = apart & (bound > 0.0)
+    done = positive & (bound >= target)
+    record.certified.append((items.t_a[done], bound[done]))
+    wait = np.flatnonzero(positive & ~done)
+    if wait.size:
+        record.waiting.append((items.take(wait), bound[wait]))
+    return np.flatnonzero(~positive & (items.t_a < record.contact_time))
+
+
+def _release(settings: CertificateSettings, record: _Record, items: _Open) -> _Open:
+    """Settle the waiting items after a stage; return ``items`` with those to refine.
+
+    A waiting item is certified if a contact has been found meanwhile (then
+    only a positive bound is needed before it) or if its bound now reaches
+    the target; otherwise it is refined like any open item.
+    """
+    if not record.waiting:
+        return items
+    waiting = _Open.concat([w[0] for w in record.waiting])
+    bound = np.concatenate([w[1] for w in record.waiting])
+    record.waiting = []
+    early = waiting.t_a < record.contact_time
+    ok = early & (bound >= record.target(settings.gap_tol))
+    record.certified.append((waiting.t_a[ok], bound[ok]))
+    return _Open.concat([items, waiting.take(np.flatnonzero(early & ~ok))])
+
+
+def _depth(settings: CertificateSettings, items: _Open, target: float) -> np.ndarray:
+    """Predicted bisections (1..levels_per_round) each open item needs to be certified.
+
+    A piece of width w next to the lower end passes a tier if
+    2 (l_min - target) > R_h w; the direction-based tiers also need
+    (1 + mu) turn w <= max_turn.
+    """
+    levels = settings.levels_per_round
+    a, b = items.a, items.b
+    h = items.t_b - items.t_a
+    grow = 1.0 + settings.rate_margin
+    scales = _Scales.of(settings, a, b, np.zeros_like(h))  # rates as if h were short enough
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w_turn = settings.max_turn / (grow * np.maximum(a.turn, b.turn))
+        width = np.full(h.size, np.nan)
+        for tier in _TIERS:
+            ends = (a.low, b.low) if tier == "rigid" else (a.circle, b.circle)
+            rate = _interval_rate(settings, tier, a, b, scales)
+            need = 2.0 * (np.minimum(*ends) - target) / rate
+            width = np.fmax(width, need if tier == "speed" else np.minimum(need, w_turn))
+        width = np.where(np.isnan(width), 0.5 * h, np.maximum(width, 0.0))
+        d = np.ceil(np.log2(h / width))
+    return np.clip(np.nan_to_num(d, nan=levels, posinf=levels), 1, levels).astype(np.int64)
+
+
+def _midpoint_ratio(
+    settings: CertificateSettings, a: _Ends, b: _Ends, h: np.ndarray, mid: _Ends
+) -> float:
+    """Largest ratio of a rate at the midpoints to the inflated rate usable for h (or 0)."""
+    ratio = 0.0
+    scales = _Scales.of(settings, a, b, h)
+    for tier in _TIERS:
+        assumed = _interval_rate(settings, tier, a, b, scales)
+        ok = np.isfinite(assumed) & (assumed > 0)
+        if np.any(ok):
+            ratio = max(ratio, float(np.max(getattr(mid, tier)[ok] / assumed[ok])))
+    return ratio
+
+
+def _check_midpoint(
+    settings: CertificateSettings, record: _Record, a: _Ends, b: _Ends, h: np.ndarray, mid: _Ends
+) -> None:
+    """Rates at midpoints must stay well below the inflated rates usable for h.
+
+    Raises ``_RateAlarmError`` if a midpoint rate exceeds the larger end value
+    by more than half the margin (see the module docstring).
+    """
+    record.max_rate_ratio = max(record.max_rate_ratio, _midpoint_ratio(settings, a, b, h, mid))
+    alarm = (1.0 + 0.5 * settings.rate_margin) / (1.0 + settings.rate_margin)
+    if record.max_rate_ratio > alarm:
+        raise _RateAlarmError(record.max_rate_ratio, alarm)
+
+
+# --------------------------------------------------------------------------- #
 # the initial grid and the refinement rounds
 # --------------------------------------------------------------------------- #
-def _initial(search: _Search, motion: Motion, t_start: float, t_end: float, step: float) -> _Open:
+def _initial(problem: _Problem, record: _Record, t_start: float, t_end: float) -> _Open:
     """Evaluate all pairs on the initial grid; return the open (pair, interval) items.
 
     The grid is processed ``_CHUNK`` times at a time, to keep the arrays over
     all pairs small.
     """
-    n = max(1, math.ceil((t_end - t_start) / step))
+    settings = problem.settings
+    n = max(1, math.ceil((t_end - t_start) / settings.grid_step))
     times = t_start + (t_end - t_start) * (np.arange(n + 1) / n)
     times[-1] = t_end
-    benches = search.motion_at(motion, times)
+    benches = _motion_at(problem, record, times).benches(problem.geometry)
     # a pair with a circle bound above ``far`` at both ends of a grid interval is certified
     # by the speed rate, R_h <= (1 + mu) 2 v_max + mu eta, if far > R_h h / 2 (plus a
     # 20 % allowance): it does not need the direction-based rates
-    mu, top_speed = search.rate_margin, benches.floor / _RATE_FLOOR
+    mu, top_speed = settings.rate_margin, benches.floor / _RATE_FLOOR
     far = 1.2 * ((1.0 + mu) * 2.0 * top_speed + mu * benches.floor) * (t_end - t_start) / n / 2
-    n_pairs = search.first.size
-    nb = search.dragon.n_benches
+    n_pairs = problem.first.size
     opened, previous = [], None
     for s0 in range(0, n + 1, _CHUNK):
         slots = np.arange(s0, min(s0 + _CHUNK, n + 1))
-        ia = (slots[:, None] * nb + search.first).ravel()  # slot-major: slot, then pair
-        ib = (slots[:, None] * nb + search.second).ravel()
+        ia = benches.index(problem.first, slots[:, None]).ravel()  # slot-major: slot, then pair
+        ib = benches.index(problem.second, slots[:, None]).ravel()
         pair = np.tile(np.arange(n_pairs), slots.size)
-        ends = search.evaluate(benches, pair, np.repeat(slots, n_pairs), ia, ib, far)
-        if previous is not None:  # the last time of the previous chunk starts this one
-            ends = _Ends.concat([previous, ends])
+        # the last time of the previous chunk starts this one
+        start = 0 if previous is None else n_pairs
+        buffer = np.empty((len(_ENDS), start + pair.size))
+        at = np.repeat(slots, n_pairs)
+        _evaluate(problem, record, benches, pair, at, ia, ib, far, out=buffer[:, start:])
+        ends = _Ends(buffer)
+        if previous is not None:
+            buffer[:, :start] = previous.data
             slots = np.concatenate([[s0 - 1], slots])
         cut = (slots.size - 1) * n_pairs
         items = _Open(
@@ -696,9 +1113,9 @@ def _initial(search: _Search, motion: Motion, t_start: float, t_end: float, step
             a=ends.take(slice(0, cut)),
             b=ends.take(slice(n_pairs, None)),
         )
-        opened.append(items.take(search.settle(items)))
+        opened.append(items.take(_settle(settings, record, items)))
         previous = ends.take(slice(cut, None))
-    return search.release(_Open.concat(opened))
+    return _release(settings, record, _Open.concat(opened))
 
 
 def _intervals(t_a: np.ndarray, t_b: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -728,103 +1145,85 @@ def _round_times(starts, ends, depth, levels):
     return table, slots, table[computed]
 
 
-def _round(search: _Search, motion: Motion, items: _Open, levels: int) -> _Open:
-    """Bisect the open items up to ``levels`` times with one motion call; return those left.
+def _round(problem: _Problem, record: _Record, items: _Open) -> _Open:
+    """Bisect the open items up to ``levels_per_round`` times; return those left open.
 
-    An item is a (pair, interval); within the round its interval is given by
-    round-local indices (parent interval, lo, hi) into the time table.
+    Within the round an item's interval is given by round-local indices into
+    the time table (:class:`_Bisection`); the motion is computed as the levels
+    need it (:class:`_RoundMotion`).
     """
+    settings = problem.settings
+    levels = settings.levels_per_round
     starts, ends, parent = _intervals(items.t_a, items.t_b)
     depth = np.zeros(starts.size, dtype=np.int64)
-    np.maximum.at(depth, parent, search.depth(items, levels))
+    np.maximum.at(depth, parent, _depth(settings, items, record.target(settings.gap_tol)))
     table, slots, interior = _round_times(starts, ends, depth, levels)
-    benches = search.motion_at(motion, interior)
+    motion = _RoundMotion(problem, record, interior)
     lo = np.zeros(items.pair.size, dtype=np.int64)
-    state = (items.pair, parent, lo, lo + (1 << levels), items.a, items.b)
+    index = np.stack([items.pair, parent, lo, lo + (1 << levels)])
+    state = _Bisection(index, items.a, items.b)
     parked = []
     for level in range(1, levels + 1):
-        go = depth[state[1]] >= level  # the others have all the points they were given
-        parked.append(_select(state, ~go))
-        state = _select(state, go)
-        if state[0].size == 0:
+        go = depth[state.parent] >= level  # the others have all the points they were given
+        if not go.all():
+            parked.append(state.take(~go))
+            state = state.take(go)
+        if state.pair.size == 0:
             break
-        state = _bisect(search, benches, table, slots, state)
+        motion.prepare(state, slots, settings.motion_batch)
+        state = _bisect(problem, record, motion, table, slots, state)
     parked.append(state)
-    pair, parent, lo, hi = (np.concatenate([p[k] for p in parked]) for k in range(4))
-    a, b = (_Ends.concat([p[k] for p in parked]) for k in (4, 5))
-    return search.release(_Open(pair, table[parent, lo], table[parent, hi], a, b))
+    done = _Bisection.concat(parked)
+    pair, parent, lo, hi = done.index
+    left = _Open(pair, table[parent, lo], table[parent, hi], done.a, done.b)
+    return _release(settings, record, left)
 
 
-def _select(state: tuple, mask: np.ndarray) -> tuple:
-    pair, parent, lo, hi, a, b = state
-    return pair[mask], parent[mask], lo[mask], hi[mask], a.take(mask), b.take(mask)
+def _bisect(
+    problem: _Problem,
+    record: _Record,
+    motion: _RoundMotion,
+    table: np.ndarray,
+    slots: np.ndarray,
+    state: _Bisection,
+) -> _Bisection:
+    """Evaluate the items at their midpoints, certify the halves, return the open halves.
 
-
-def _bisect(search: _Search, benches: _Benches, table, slots, state: tuple) -> tuple:
-    """Evaluate the items at their midpoints, certify the halves, return the open halves."""
-    pair, parent, lo, hi, a, b = state
+    The bench data are derived only at the midpoints evaluated here (round-local
+    slots ``used``, renumbered 0.. in the order of the time table). The open
+    halves come in the order [lo, mid] of all items, then [mid, hi].
+    """
+    pair, parent, lo, hi = state.index
     mid = (lo + hi) // 2
-    slot = slots[parent, mid]
-    nb = search.dragon.n_benches
-    at = search.evaluate(
-        benches, pair, slot, slot * nb + search.first[pair], slot * nb + search.second[pair]
-    )
-    search.check_midpoint(a, b, table[parent, hi] - table[parent, lo], at)
-    children = _Open(
-        pair=np.concatenate([pair, pair]),
-        t_a=np.concatenate([table[parent, lo], table[parent, mid]]),
-        t_b=np.concatenate([table[parent, mid], table[parent, hi]]),
-        a=_Ends.concat([a, at]),
-        b=_Ends.concat([at, b]),
-    )
-    keep = search.settle(children)
-    return (
-        children.pair[keep],
-        np.concatenate([parent, parent])[keep],
-        np.concatenate([lo, mid])[keep],
-        np.concatenate([mid, hi])[keep],
-        children.a.take(keep),
-        children.b.take(keep),
-    )
+    wanted = slots[parent, mid]
+    used = np.zeros(motion.times.size, dtype=bool)
+    used[wanted] = True
+    slot = (np.cumsum(used) - 1)[wanted]
+    benches = motion.benches(problem.geometry, np.flatnonzero(used))
+    ia, ib = benches.index(problem.first[pair], slot), benches.index(problem.second[pair], slot)
+    at = _evaluate(problem, record, benches, pair, slot, ia, ib)
+    t_lo, t_mid, t_hi = table[parent, lo], table[parent, mid], table[parent, hi]
+    _check_midpoint(problem.settings, record, state.a, state.b, t_hi - t_lo, at)
+    halves = []
+    for t_a, t_b, a, b, start, end in (
+        (t_lo, t_mid, state.a, at, lo, mid),
+        (t_mid, t_hi, at, state.b, mid, hi),
+    ):
+        keep = _settle(problem.settings, record, _Open(pair, t_a, t_b, a, b))
+        index = np.stack([pair[keep], parent[keep], start[keep], end[keep]])
+        halves.append(_Bisection(index, a.take(keep), b.take(keep)))
+    return _Bisection.concat(halves)
 
 
 # --------------------------------------------------------------------------- #
 # public API
 # --------------------------------------------------------------------------- #
-def _check_inputs(t_start, t_end, positive: dict[str, float], levels_per_round) -> None:
-    for name, value in (("t_start", t_start), ("t_end", t_end)):
-        if not isinstance(value, (int, float, np.number)) or not math.isfinite(value):
-            raise ValueError(f"{name} must be a finite number of seconds, got {value!r}")
-    if not t_end > t_start:
-        raise ValueError(
-            f"t_end must be > t_start, i.e. in (t_start, inf); got t_start = {t_start!r}, "
-            f"t_end = {t_end!r}"
-        )
-    for name, value in positive.items():
-        if not (isinstance(value, (int, float, np.number)) and math.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a finite number > 0, i.e. in (0, inf); got {value!r}")
-    whole = isinstance(levels_per_round, int) and not isinstance(levels_per_round, bool)
-    if not (whole and 1 <= levels_per_round <= 12):
-        raise ValueError(
-            f"levels_per_round must be an integer in [1, 12], got {levels_per_round!r}"
-        )
-
-
 def certify(
     motion: Motion,
-    dragon: Dragon,
+    dragon: BenchGeometry,
     t_start: float,
     t_end: float,
-    *,
-    grid_step: float = 4.0,
-    time_tol: float = 1e-7,
-    gap_tol: float = 1e-4,
-    rate_margin: float = 0.5,
-    max_turn: float = 1.2,
-    near_gap: float = 0.5,
-    exact_below: float = 0.05,
-    levels_per_round: int = 6,
-    locate: bool = True,
+    settings: CertificateSettings = CertificateSettings(),  # noqa: B008 (frozen, immutable)
 ) -> Certificate:
     """Certify the first contact of non-adjacent benches in [t_start, t_end], or its absence.
 
@@ -832,36 +1231,13 @@ def certify(
     ----------
     motion : Motion
         ``motion(times) -> (x, y, vx, vy)``, each (n_handles, len(times)).
-    dragon : Dragon
-        The benches (lengths, width, hole offset).
+    dragon : BenchGeometry
+        The benches (count, link lengths, width, hole offset), e.g. a
+        ``formulation.dragon.Dragon``.
     t_start, t_end : float
         The time interval (s), finite, t_end > t_start.
-    grid_step : float, optional
-        Length (s) of the initial intervals, > 0.
-    time_tol : float, optional
-        Largest width (s) of the first-contact bracket, > 0.
-    gap_tol : float, optional
-        Without contact, ``min_gap_bound`` is within this (m, > 0) of the
-        smallest evaluated exact gap.
-    rate_margin : float, optional
-        Relative inflation of the rates, > 0 (see the module docstring).
-    max_turn : float, optional
-        Largest turn (rad, > 0) of any bench over an interval on which the
-        rates built from velocity differences are used.
-    near_gap : float, optional
-        Pairs whose circle bound is below this (m, > 0) get the
-        separating-axis bound.
-    exact_below : float, optional
-        Pairs whose separating-axis bound is below this (m, > 0) also get the
-        exact signed distance (near misses and the history come from these).
-    levels_per_round : int, optional
-        Largest number of bisections per motion call, in [1, 12].
-    locate : bool, optional
-        True: bracket the first contact to ``time_tol``. False: a yes/no answer
-        (e.g. for a search over the pitch): stop at the first proven contact
-        found, with a valid but possibly wide bracket (t_lo may be t_start, and
-        ``min_gap_bound`` then the smallest gap at t_start); without contact
-        the result is the same.
+    settings : CertificateSettings, optional
+        Resolution, tolerances and margins (see :class:`CertificateSettings`).
 
     Returns
     -------
@@ -870,87 +1246,79 @@ def certify(
     Raises
     ------
     ValueError
-        For a bad parameter (the message names it and its allowed range), or a
-        motion that returns arrays of the wrong shape or non-finite values.
+        For a bad time interval (the message names it and its allowed range),
+        or a motion that returns arrays of the wrong shape or non-finite values.
     RuntimeError
         If the data contradict the rate assumption (see the module docstring).
     """
-    _check_inputs(
-        t_start,
-        t_end,
-        {
-            "grid_step": grid_step,
-            "time_tol": time_tol,
-            "gap_tol": gap_tol,
-            "rate_margin": rate_margin,
-            "max_turn": max_turn,
-            "near_gap": near_gap,
-            "exact_below": exact_below,
-        },
-        levels_per_round,
-    )
+    t_start = require_number("t_start", t_start, unit="s")
+    t_end = require_number("t_end", t_end, low=t_start, unit="s")
+    if not isinstance(settings, CertificateSettings):
+        raise ValueError(f"settings must be a CertificateSettings, got {settings!r}")
     clock = time.perf_counter()
-    t_start, t_end = float(t_start), float(t_end)
-    work = [0, 0]  # motion calls and pair evaluations of abandoned attempts
+    spent_calls = spent_evaluations = 0  # the work of abandoned attempts
     for attempt in range(_RETRIES + 1):
-        search = _Search(dragon, near_gap, exact_below, gap_tol, rate_margin, max_turn)
+        problem = _Problem.make(motion, dragon, settings)
+        record = _Record()
         try:
-            items = _search(
-                search, motion, t_start, t_end, grid_step, time_tol, levels_per_round, locate
-            )
+            items = _search(problem, record, t_start, t_end)
         except _RateAlarmError as alarm:
-            work[0] += search.n_calls
-            work[1] += search.n_evaluations
+            spent_calls += record.n_calls
+            spent_evaluations += record.n_evaluations
             if attempt == _RETRIES:
                 raise RuntimeError(
                     f"certify: a rate at an interval's midpoint reached {alarm.ratio:.3f} of the "
                     f"inflated rate assumed from its ends (allowed {alarm.alarm:.3f}) even with "
-                    f"grid_step = {grid_step} s and max_turn = {max_turn} rad: the motion varies "
-                    "faster than the grid resolves; use a smaller grid_step or max_turn, or a "
-                    "larger rate_margin"
+                    f"grid_step = {settings.grid_step} s and max_turn = {settings.max_turn} rad: "
+                    "the motion varies faster than the grid resolves; use a smaller grid_step "
+                    "or max_turn, or a larger rate_margin"
                 ) from None
-            grid_step, max_turn = 0.5 * grid_step, 0.5 * max_turn
+            settings = dataclasses.replace(
+                settings, grid_step=0.5 * settings.grid_step, max_turn=0.5 * settings.max_turn
+            )
             continue
-        search.n_calls += work[0]
-        search.n_evaluations += work[1]
-        tol = time_tol if locate else math.inf
-        result = _result(search, motion, items, t_start, t_end, tol, clock)
-        return dataclasses.replace(result, grid_step=grid_step, max_turn=max_turn)
+        record.n_calls += spent_calls
+        record.n_evaluations += spent_evaluations
+        result = _result(problem, record, items, t_start, t_end, clock)
+        return dataclasses.replace(result, grid_step=settings.grid_step, max_turn=settings.max_turn)
     raise AssertionError("unreachable")
 
 
-def _search(search, motion, t_start, t_end, grid_step, time_tol, levels, locate) -> _Open:
+def _search(problem: _Problem, record: _Record, t_start: float, t_end: float) -> _Open:
     """The initial grid, then rounds until the first contact is bracketed or nothing is open."""
-    items = _initial(search, motion, t_start, t_end, grid_step)
+    time_tol, locate = problem.settings.time_tol, problem.settings.locate
+    items = _initial(problem, record, t_start, t_end)
     while True:
-        items = items.take(np.flatnonzero(items.t_a < search.contact_time))
+        items = items.take(np.flatnonzero(items.t_a < record.contact_time))
         if items.pair.size == 0:
             return items
         t_lo = float(items.t_a.min())
-        found = search.contact_time < math.inf
-        if search.contact_time - t_lo <= time_tol or (found and not locate):
+        if record.contact_time - t_lo <= time_tol or (record.found_contact and not locate):
             return items
         earliest = float(np.min((items.t_b - items.t_a)[items.t_a == t_lo]))
         if earliest <= max(1e-3 * time_tol, 8 * np.spacing(max(abs(t_lo), 1.0))):
             return items  # touching within the tolerance, no overlap proven: a contact
-        items = _round(search, motion, items, levels)
+        items = _round(problem, record, items)
 
 
-def _result(search, motion, items: _Open, t_start, t_end, tol, clock) -> Certificate:
-    contact = items.pair.size > 0 or search.contact_time <= t_start
+def _result(
+    problem: _Problem, record: _Record, items: _Open, t_start: float, t_end: float, clock: float
+) -> Certificate:
+    tol = problem.settings.time_tol if problem.settings.locate else math.inf
+    contact = items.pair.size > 0 or record.contact_time <= t_start
     t_lo = t_hi = pair = corner = edge = gap_lo = gap_hi = None
     if contact:
         t_lo = float(items.t_a.min()) if items.pair.size else t_start
-        t_hi, p = search.contact_time, search.contact_pair
+        t_hi, p = record.contact_time, record.contact_pair
         if t_hi - t_lo > tol:  # touching within the tolerance without a proven overlap
             k = int(np.argmin(items.t_a))
             t_hi, p = float(items.t_b[k]), int(items.pair[k])
-        pair = (int(search.first[p]), int(search.second[p]))
-        corner, edge, gap_lo, gap_hi = _witness(search, motion, pair, t_lo, t_hi)
+        pair = (int(problem.first[p]), int(problem.second[p]))
+        corner, edge, gap_lo, gap_hi = _witness(problem, record, pair, t_lo, t_hi)
     limit = t_lo if contact else t_end
-    starts, bounds = (np.concatenate(v) for v in zip(*search.certified, strict=True))
+    starts, bounds = (np.concatenate(v) for v in zip(*record.certified, strict=True))
     inside = bounds[starts < limit]
-    history_t, history_gap = _history(search, t_hi if contact else t_end)
+    history_t, history_gap = _history(record, t_hi if contact else t_end)
     # overlap at t_start already: the smallest gap there (all pairs are evaluated at t_start)
     min_gap = float(inside.min()) if inside.size else float(history_gap[0])
     return Certificate(
@@ -963,21 +1331,21 @@ def _result(search, motion, items: _Open, t_start, t_end, tol, clock) -> Certifi
         gap_lo=gap_lo,
         gap_hi=gap_hi,
         min_gap_bound=min_gap,
-        closest=_closest(search, limit, search.contact_pair if contact else -1),
+        closest=_closest(problem, record, limit, record.contact_pair if contact else -1),
         history_times=history_t,
         history_min_gap=history_gap,
-        n_motion_calls=search.n_calls,
-        n_pair_evaluations=search.n_evaluations,
+        n_motion_calls=record.n_calls,
+        n_pair_evaluations=record.n_evaluations,
         seconds=time.perf_counter() - clock,
-        max_rate_ratio=search.max_rate_ratio,
+        max_rate_ratio=record.max_rate_ratio,
     )
 
 
-def _witness(search: _Search, motion: Motion, pair, t_lo: float, t_hi: float):
+def _witness(problem: _Problem, record: _Record, pair, t_lo: float, t_hi: float):
     """Corner and edge features, and exact gaps, of ``pair`` at t_lo and t_hi."""
-    search.n_calls += 1
-    x, y, _, _ = motion(np.array([t_lo, t_hi]))
-    corners = bench_corners(np.asarray(x), np.asarray(y), search.dragon)
+    record.n_calls += 1
+    x, y, _, _ = problem.motion(np.array([t_lo, t_hi]))
+    corners = bench_corners(np.asarray(x), np.asarray(y), problem.geometry)
     sd = signed_distance(corners[pair[0]], corners[pair[1]])
     k = 0 if sd.distance[0] >= 0 else 1
     corner_bench, edge_bench = pair if sd.corner_of[k] == 0 else pair[::-1]
@@ -989,11 +1357,11 @@ def _witness(search: _Search, motion: Motion, pair, t_lo: float, t_hi: float):
     )
 
 
-def _closest(search: _Search, limit: float, exclude: int) -> dict:
+def _closest(problem: _Problem, record: _Record, limit: float, exclude: int) -> dict:
     """Smallest exact gap evaluated at or before ``limit`` among pairs other than ``exclude``."""
-    if not search.exact:
+    if not record.exact:
         return {}
-    t, pair, gap = (np.concatenate(v) for v in zip(*search.exact, strict=True))
+    t, pair, gap = (np.concatenate(v) for v in zip(*record.exact, strict=True))
     ok = np.flatnonzero((t <= limit) & (pair != exclude))
     if ok.size == 0:
         return {}
@@ -1002,13 +1370,13 @@ def _closest(search: _Search, limit: float, exclude: int) -> dict:
     return {
         "gap": float(gap[k]),
         "time": float(t[k]),
-        "pair": [int(search.first[p]), int(search.second[p])],
+        "pair": [int(problem.first[p]), int(problem.second[p])],
     }
 
 
-def _history(search: _Search, limit: float) -> tuple[np.ndarray, np.ndarray]:
+def _history(record: _Record, limit: float) -> tuple[np.ndarray, np.ndarray]:
     """Evaluated times up to ``limit``, sorted and unique, with the smallest l at each."""
-    t, g = (np.concatenate(v) for v in zip(*search.history, strict=True))
+    t, g = (np.concatenate(v) for v in zip(*record.history, strict=True))
     keep = t <= limit
     t, g = t[keep], g[keep]
     order = np.lexsort((g, t))

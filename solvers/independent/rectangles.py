@@ -1,8 +1,9 @@
 """Exact signed distance of two rectangles (benches), vectorised with numpy.
 
 This module is part of the project's independent check of the CasADi/Ipopt
-model: it uses numpy only and takes nothing from ``formulation/`` but the
-:class:`~formulation.dragon.Dragon` value (hole offset and width).
+model: it uses numpy only and imports nothing of ``formulation/``. A bench's
+shape comes from any value with a ``hole_offset`` and a ``width``
+(:class:`BenchShape`; ``formulation.dragon.Dragon`` is one).
 
 Benches as rectangles
 ---------------------
@@ -62,15 +63,16 @@ axis with the facing edge of the other.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
+from typing import Protocol
 
 import numpy as np
-
-from formulation.dragon import Dragon
 
 __all__ = [
     "CORNER_NAMES",
     "EDGE_NAMES",
+    "BenchShape",
     "RectangleFrames",
     "SignedDistance",
     "bench_corners",
@@ -88,6 +90,26 @@ EDGE_NAMES: tuple[str, ...] = ("front end", "right side", "rear end", "left side
 _TINY = np.finfo(float).tiny
 _BLOCK = 2048
 """Rectangle pairs per block of the vertex-to-segment distances."""
+_AXIS_BLOCK = 8192
+"""Rectangle pairs per block of the separating-axis values."""
+
+
+class BenchShape(Protocol):
+    """What fixes a bench's rectangle besides its two handles.
+
+    ``formulation.dragon.Dragon`` has these attributes; so may any other value
+    (this module does not import the formulation).
+    """
+
+    @property
+    def width(self) -> float:
+        """Width of every bench (m)."""
+        ...
+
+    @property
+    def hole_offset(self) -> float:
+        """Distance (m) from a hole centre to the nearer end of its bench."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -114,6 +136,9 @@ class RectangleFrames:
     vy: np.ndarray
     half_u: np.ndarray
     half_v: np.ndarray
+
+
+_FRAME_FIELDS = fields(RectangleFrames)
 
 
 @dataclass(frozen=True)
@@ -163,7 +188,7 @@ def _bench_axes(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
     return x[:-1], y[:-1], x[1:], y[1:], dx / d, dy / d, d
 
 
-def bench_corners(x: np.ndarray, y: np.ndarray, dragon: Dragon) -> np.ndarray:
+def bench_corners(x: np.ndarray, y: np.ndarray, dragon: BenchShape) -> np.ndarray:
     """Corners of every bench from the handle positions, in the module's convention.
 
     Parameters
@@ -171,8 +196,8 @@ def bench_corners(x: np.ndarray, y: np.ndarray, dragon: Dragon) -> np.ndarray:
     x, y : array_like, shape (n_handles, ...)
         Handle positions (m), handle index first; any trailing shape (e.g.
         ``(n_handles, n_times)``). Bench j spans handles j and j + 1.
-    dragon : Dragon
-        Supplies the hole offset and the width.
+    dragon : BenchShape
+        Supplies the hole offset and the width (e.g. a Dragon).
 
     Returns
     -------
@@ -199,7 +224,7 @@ def bench_corners(x: np.ndarray, y: np.ndarray, dragon: Dragon) -> np.ndarray:
     return np.stack([np.stack(c, axis=-1) for c in corners], axis=-2)
 
 
-def bench_frames(x: np.ndarray, y: np.ndarray, dragon: Dragon) -> RectangleFrames:
+def bench_frames(x: np.ndarray, y: np.ndarray, dragon: BenchShape) -> RectangleFrames:
     """Centre, axes (e, n) and half extents of every bench from the handle positions.
 
     The same rectangles as :func:`bench_corners` (the holes sit symmetrically,
@@ -210,8 +235,8 @@ def bench_frames(x: np.ndarray, y: np.ndarray, dragon: Dragon) -> RectangleFrame
     ----------
     x, y : array_like, shape (n_handles, ...)
         Handle positions (m), handle index first.
-    dragon : Dragon
-        Supplies the hole offset and the width.
+    dragon : BenchShape
+        Supplies the hole offset and the width (e.g. a Dragon).
 
     Returns
     -------
@@ -335,7 +360,26 @@ def separating_axis_gap(a: RectangleFrames, b: RectangleFrames) -> np.ndarray:
     numpy.ndarray
         s, of the broadcast shape.
     """
-    (s0, s1, s2, s3), _ = _axis_values(a, b)
+    parts = [np.asarray(getattr(r, f.name), dtype=float) for r in (a, b) for f in _FRAME_FIELDS]
+    shape = np.broadcast_shapes(*(p.shape for p in parts))
+    size = math.prod(shape)
+    if size <= _AXIS_BLOCK:
+        return _max_of_four(_axis_values(a, b)[0])
+    # blocks along the first axis: the ~30 temporaries stay in cache (element-wise, so the
+    # values do not depend on the blocking)
+    parts = [np.broadcast_to(p, shape) for p in parts]
+    out = np.empty(shape)
+    rows = max(1, _AXIS_BLOCK * shape[0] // size)
+    n = len(_FRAME_FIELDS)
+    for lo in range(0, shape[0], rows):
+        block = [p[lo : lo + rows] for p in parts]
+        values, _ = _axis_values(RectangleFrames(*block[:n]), RectangleFrames(*block[n:]))
+        out[lo : lo + rows] = _max_of_four(values)
+    return out
+
+
+def _max_of_four(values) -> np.ndarray:
+    s0, s1, s2, s3 = values
     return np.maximum(np.maximum(s0, s1), np.maximum(s2, s3))
 
 

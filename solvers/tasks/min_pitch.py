@@ -131,7 +131,8 @@ def examine(
     t_end = approach_end(pitch, radius, start_turn, head_speed)
     motion = cert.spiral_motion(pitch, head_speed, 2 * math.pi * start_turn, dragon)
     # locate=False: a proven contact ends the search (where exactly is not needed here)
-    return Approach(pitch, t_end, cert.certify(motion, dragon, 0.0, t_end, locate=False))
+    settings = cert.CertificateSettings(locate=False)
+    return Approach(pitch, t_end, cert.certify(motion, dragon, 0.0, t_end, settings))
 
 
 def sweep(
