@@ -46,6 +46,7 @@ extra_javascript:
 
 nav:
   - Home: index.md
+  - Start here: start-here.md
   - Chapters:
       - 1. Coiling in: 01-coiling-in.md
       - 2. When coiling must stop: 02-termination.md
@@ -53,6 +54,7 @@ nav:
       - 4. Turning around: 04-turnaround.md
       - 5. The speed limit: 05-speed-limit.md
   - Your own variant: your-own-variant.md
+  - Studies: studies.md
   - The result files (JSON schema): json-schema.md
   - How the formulation is built: architecture.md
   - Where the background paper goes wrong: paper-errors.md
