@@ -4,7 +4,7 @@
 ``docs/`` shows from a results directory written by ``bench-dragon all`` (run
 it first) and the concept diagrams it draws itself (``experiments.concept_diagrams``),
 so no figure in the docs is drawn by hand. A figure the docs show that no script
-wrote is an error.
+wrote is an error. It also writes the interactive viewers the docs embed.
 """
 
 from __future__ import annotations
@@ -47,6 +47,22 @@ def refresh(results: Path, docs: Path = DOCS) -> list[str]:
     return names
 
 
+DOCS_VIEWERS = ("q1", "q4")
+"""The interactive viewers the docs embed (``docs/viewers/q1_viewer.html``, ...)."""
+
+
+def refresh_viewers(docs: Path = DOCS) -> list[str]:
+    """Write the embedded viewers into ``docs/viewers`` with ``bench-dragon view``'s code."""
+    from experiments import viewer
+
+    target = docs / "viewers"
+    target.mkdir(exist_ok=True)
+    names = []
+    for which in DOCS_VIEWERS:
+        names += viewer.run(viewer.ViewerSettings(which), target)["files"]
+    return names
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m experiments.docs_figures", description=__doc__)
     parser.add_argument("--results", type=Path, default=Path("results"), help="default: results")
@@ -57,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"docs_figures: error: {error}", file=sys.stderr)
         return 2
     print(f"copied {len(names)} figures into {DOCS / 'figures'}")
+    print(f"wrote {', '.join(refresh_viewers())} into {DOCS / 'viewers'}")
     return 0
 
 

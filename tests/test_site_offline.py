@@ -349,3 +349,16 @@ def test_math_renders_offline(site, page, tmp_path):
     assert not failed, f"{page}: fonts failed to load: {failed}"
     loaded = {family for family, status in fonts if status == "loaded"}
     assert {"MJXZERO", "MJXTEX"} <= loaded, f"{page}: MathJax fonts not loaded: {fonts}"
+
+
+@pytest.mark.parametrize(("page", "which"), [("01-coiling-in", "q1"), ("04-turnaround", "q4")])
+def test_chapters_embed_their_viewer_and_the_site_carries_it(site, page, which):
+    """The embedded viewer is in the built site and needs no network."""
+    from experiments.docs_figures import DOCS_VIEWERS
+
+    assert which in DOCS_VIEWERS
+    built = (site / f"{page}.html").read_text("utf-8")
+    assert f'<iframe src="viewers/{which}_viewer.html"' in built
+    viewer = (site / "viewers" / f"{which}_viewer.html").read_text("utf-8")
+    assert "<canvas" in viewer and 'id="readout"' in viewer
+    assert not re.search(r'(?:src|href)="https?://', viewer)
