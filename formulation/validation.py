@@ -157,9 +157,9 @@ def check_value(name: str, value: object, field_metadata: dict) -> object:
     """``value`` checked against a field's :func:`spec` and converted to its kind."""
     kind = field_metadata["kind"]
     if kind is bool:
-        if not isinstance(value, bool):
+        if type(value).__name__ not in ("bool", "bool_"):  # Python's or numpy's, not 0 or 1
             raise ValueError(f"{name} must be true or false, got {value!r}")
-        return value
+        return bool(value)
     if kind is int:
         high = field_metadata["high"]
         return require_integer(

@@ -377,7 +377,7 @@ def test_bad_interval_raises_value_error_naming_it(t_start, t_end, name):
         ({"levels_per_round": 0}, r"levels_per_round must be an integer in \[1, 12\]"),
         ({"levels_per_round": 13}, r"levels_per_round must be an integer in \[1, 12\]"),
         ({"levels_per_round": 6.0}, r"levels_per_round must be an integer in \[1, 12\]"),
-        ({"locate": 1}, r"locate must be True or False"),
+        ({"locate": 1}, r"locate must be true or false"),
         ({"motion_batch": -1}, r"motion_batch must be an integer >= 0"),
         ({"motion_batch": 2.5}, r"motion_batch must be an integer >= 0"),
     ],
@@ -388,10 +388,12 @@ def test_bad_setting_raises_value_error_naming_it_and_its_range(kwargs, message)
 
 
 def test_settings_document_every_field_and_revalidate_on_replace():
-    """Each field carries its unit, allowed range and meaning; replace() checks again."""
+    """Each field carries its unit, allowed range and meaning (the project's one field spec,
+    as for the scenarios); replace() checks again."""
     for f in dataclasses.fields(CertificateSettings):
-        assert {"unit", "range", "meaning"} <= set(f.metadata), f.name
-        assert f.metadata["meaning"], f.name
+        spec = f.metadata["spec"]
+        assert {"help", "unit", "low", "high", "kind"} <= set(spec), f.name
+        assert spec["help"], f.name
     halved = dataclasses.replace(CertificateSettings(), grid_step=2.0)
     assert halved.grid_step == 2.0 and halved.time_tol == CertificateSettings().time_tol
     with pytest.raises(ValueError, match="grid_step"):

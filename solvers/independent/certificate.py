@@ -155,12 +155,16 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
-from formulation.validation import require_integer, require_number, require_positive
+from formulation.validation import (
+    check_fields,
+    require_number,
+    spec,
+)
 from solvers.independent import reference
 from solvers.independent.rectangles import (
     BenchShape,
@@ -217,28 +221,8 @@ class BenchGeometry(BenchShape, Protocol):
 # --------------------------------------------------------------------------- #
 # settings
 # --------------------------------------------------------------------------- #
-def _positive(unit: str) -> Callable[[str, object], float]:
-    return lambda name, value: require_positive(name, value, unit)
-
-
-def _levels(name: str, value: object) -> int:
-    return require_integer(name, value, 1, 12)
-
-
-def _count(name: str, value: object) -> int:
-    return require_integer(name, value, 0)
-
-
-def _flag(name: str, value: object) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{name} must be True or False, got {value!r}")
-    return bool(value)
-
-
-def _setting(default, unit: str, allowed: str, meaning: str, check) -> dataclasses.Field:
-    """A settings field; ``metadata`` holds its unit, allowed range, meaning and check."""
-    metadata = {"unit": unit, "range": allowed, "meaning": meaning, "check": check}
-    return field(default=default, metadata=metadata)
+def _positive(default: float, unit: str, meaning: str) -> dataclasses.Field:
+    return field(default=default, metadata=spec(meaning, unit, 0.0))
 
 
 @dataclass(frozen=True)
@@ -247,67 +231,49 @@ class CertificateSettings:
 
     Every field is checked when the settings are made (``ValueError`` naming
     the field and its allowed range); the defaults are the ones the contest
-    tasks use. ``dataclasses.fields(CertificateSettings)[k].metadata`` gives
-    each field's ``unit``, ``range`` and ``meaning``. None of them weakens the
+    tasks use. Each field's unit, range and meaning is its
+    :func:`formulation.validation.spec`, as for the scenarios. None of them weakens the
     proof: they decide how much work it takes and how tight the reported
     bounds are (``rate_margin`` and ``max_turn`` are the rate assumption's
     safety factors; a too small value is caught by the midpoint checks).
     """
 
-    grid_step: float = _setting(
-        4.0, "s", "(0, inf)", "length of the initial intervals", _positive("s")
-    )
+    grid_step: float = _positive(4.0, "s", "length of the initial intervals")
     """Length (s) of the initial intervals, > 0. Halved after a rate alarm."""
-    time_tol: float = _setting(
-        1e-7, "s", "(0, inf)", "largest width of the first-contact bracket", _positive("s")
-    )
+    time_tol: float = _positive(1e-7, "s", "largest width of the first-contact bracket")
     """Largest width (s) of the first-contact bracket, > 0."""
-    gap_tol: float = _setting(
-        1e-4,
-        "m",
-        "(0, inf)",
-        "without contact, min_gap_bound is within this of the smallest evaluated exact gap",
-        _positive("m"),
+    gap_tol: float = _positive(
+        1e-4, "m", "without contact, min_gap_bound is within this of the smallest exact gap"
     )
     """Without contact, ``min_gap_bound`` is within this (m, > 0) of the smallest
     evaluated exact gap."""
-    rate_margin: float = _setting(
-        0.5, "1", "(0, inf)", "relative inflation of the rates", _positive("")
-    )
+    rate_margin: float = _positive(0.5, "", "relative inflation of the rates")
     """Relative inflation of the rates over an interval, > 0 (see the module docstring)."""
-    max_turn: float = _setting(
-        1.2,
-        "rad",
-        "(0, inf)",
-        "largest turn of a bench over an interval where direction-based rates are used",
-        _positive("rad"),
+    max_turn: float = _positive(
+        1.2, "rad", "largest turn of a bench over an interval where direction-based rates are used"
     )
     """Largest turn (rad, > 0) of any bench over an interval on which the rates built
     from velocity differences are used. Halved after a rate alarm."""
-    near_gap: float = _setting(
-        0.5, "m", "(0, inf)", "circle bound below which separating axes are used", _positive("m")
-    )
+    near_gap: float = _positive(0.5, "m", "circle bound below which separating axes are used")
     """Pairs whose circle bound is below this (m, > 0) get the separating-axis bound."""
-    exact_below: float = _setting(
-        0.05,
-        "m",
-        "(0, inf)",
-        "separating-axis bound below which the exact signed distance is computed",
-        _positive("m"),
+    exact_below: float = _positive(
+        0.05, "m", "separating-axis bound below which the exact signed distance is computed"
     )
     """Pairs whose separating-axis bound is below this (m, > 0) also get the exact
     signed distance (near misses and the history come from these)."""
-    levels_per_round: int = _setting(
-        6, "1", "[1, 12]", "largest number of bisections per round", _levels
+    levels_per_round: int = field(
+        default=6,
+        metadata=spec("largest number of bisections per round", low=1, high=12, kind=int),
     )
     """Largest number of bisections per round, an integer in [1, 12]."""
-    motion_batch: int = _setting(
-        256,
-        "1",
-        "[0, inf)",
-        "how many extra times one motion call is worth: a round computes the points it may "
-        "still need in one call once at most this many, else each level's midpoints",
-        _count,
+    motion_batch: int = field(
+        default=256,
+        metadata=spec(
+            "how many extra times one motion call is worth: a round computes the points it may "
+            "still need in one call once at most this many, else each level's midpoints",
+            low=0,
+            kind=int,
+        ),
     )
     """How many extra times one ``motion`` call is worth, an integer >= 0. A
     round evaluates the motion only at the midpoints each bisection level
@@ -315,12 +281,12 @@ class CertificateSettings:
     needed, they are all computed in one call. A value at least the largest
     round computes every round in one call. Only the work changes with it,
     not what is evaluated where (see the module docstring)."""
-    locate: bool = _setting(
-        True,
-        "",
-        "True or False",
-        "bracket the first contact to time_tol (True) or stop at the first proven contact",
-        _flag,
+    locate: bool = field(
+        default=True,
+        metadata=spec(
+            "bracket the first contact to time_tol (True) or stop at the first proven contact",
+            kind=bool,
+        ),
     )
     """True: bracket the first contact to ``time_tol``. False: a yes/no answer (e.g.
     for a search over the pitch): stop at the first proven contact found, with a
@@ -328,8 +294,7 @@ class CertificateSettings:
     then the smallest gap at t_start); without contact the result is the same."""
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            object.__setattr__(self, f.name, f.metadata["check"](f.name, getattr(self, f.name)))
+        check_fields(self)
 
 
 # --------------------------------------------------------------------------- #
