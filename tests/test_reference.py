@@ -306,3 +306,73 @@ def test_bad_theta_and_h():
         rigid_bench_speeds(PITCH, np.array([[10.0], [-1.0]]), V)
     with pytest.raises(ValueError, match="^h must"):
         finite_difference_speeds(PITCH, LINKS, TIMES, V, THETA_START, h=0.0)
+
+
+# --------------------------------------------------------------------------- #
+# fast paths of the solvers (the same results as the general paths)
+# --------------------------------------------------------------------------- #
+def test_mixed_regular_and_beyond_pi_times():
+    """Times with the head far out and times with it near the centre, in one call.
+
+    The Newton loop stops on the regular times alone when some are not; the others
+    are solved by the scan beyond pi. Both kinds must give the nearest roots.
+    """
+    links = np.r_[2.86, np.full(9, 1.65)]
+    s_start = float(arc_length(PITCH, THETA_START))
+    times = np.array([0.0, 100.0, s_start - 1.0, s_start - 0.6, 200.0])
+    theta = spiral_chain(PITCH, links, times, V, THETA_START)
+    assert np.diff(theta[:2], axis=0).max() > math.pi  # some link is beyond pi
+    _check_nearest_roots(PITCH, links, theta, 400)
+    for j, t in enumerate(times):  # each time alone gives the same chain
+        alone = spiral_chain(PITCH, links, np.array([t]), V, THETA_START)[:, 0]
+        np.testing.assert_allclose(theta[:, j], alone, rtol=2e-15, atol=0)
+
+
+@pytest.fixture(scope="module")
+def turnaround_curve():
+    from solvers.independent import turnaround_reference as ref
+
+    return ref, ref.construct_s_curve(1.7, 4.5, 2.0)
+
+
+def test_turnaround_sample_fast_paths_match_masked_path(turnaround_curve):
+    """Arrays on one spiral skip the piece masks; the values are those of the masked path."""
+    ref, curve = turnaround_curve
+    inward = np.linspace(0.0, 400.0, 37)
+    outward = -curve.length - np.linspace(1e-3, 400.0, 37)
+    arcs = -curve.length * np.linspace(0.0, 1.0, 11)[1:-1]
+    mixed = np.concatenate([inward, arcs, outward])
+    together = ref._sample(curve, mixed)
+    for part, sl in ((inward, slice(0, 37)), (outward, slice(46, 83))):
+        alone = ref._sample(curve, part)
+        for a, b in zip(alone, together, strict=True):
+            np.testing.assert_allclose(a, b[sl], rtol=0, atol=1e-12)
+    tx, ty = together[2], together[3]
+    np.testing.assert_allclose(np.hypot(tx, ty), 1.0, rtol=0, atol=1e-15)
+
+
+def test_turnaround_motion_matches_chain_points_and_speeds(turnaround_curve):
+    """motion() reuses the chain's own samples: the same as points/tangents of chain()."""
+    ref, curve = turnaround_curve
+    times = np.array([-1250.0, -100.0, -3.0, 0.0, 7.5, 100.0, 280.0])  # supported at 1.3 m/s
+    x, y, vx, vy = ref.motion(curve, LINKS, 1.3)(times)
+    u = ref.chain(curve, LINKS, times, 1.3)
+    px, py = ref.points(curve, u)
+    np.testing.assert_allclose(x, px, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(y, py, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(
+        np.hypot(vx, vy), ref.rigid_bench_speeds(curve, u, 1.3), rtol=1e-13, atol=0
+    )
+    np.testing.assert_allclose(
+        np.hypot(np.diff(x, axis=0), np.diff(y, axis=0)),
+        np.broadcast_to(LINKS[:, None], (LINKS.size, times.size)),
+        rtol=0,
+        atol=1e-12,
+    )
+
+
+def test_spiral_angle_inverts_arc_length(turnaround_curve):
+    ref, _ = turnaround_curve
+    s = np.geomspace(1e-6, 1e5, 200)
+    theta = ref.spiral_angle(1.7, s)
+    np.testing.assert_allclose(arc_length(1.7, theta), s, rtol=4e-15, atol=0)

@@ -240,31 +240,44 @@ def _next_delta(b: float, theta1: np.ndarray, theta1_lo: np.ndarray, d: float) -
     num = d2 - (b * chord) ** 2
     x = np.minimum(np.sqrt(np.maximum(num, 0.0) / (4.0 * r1 * (r1 + b * chord))), 1.0)
     delta = 2.0 * np.arcsin(x)
-    if np.any(num <= 0.0):  # b * chord >= d only very near the centre; keep a guess > 0
+    if (num <= 0.0).any():  # b * chord >= d only very near the centre; keep a guess > 0
         delta = np.where(num > 0.0, delta, chord)
 
     bpi = b * math.pi
     f_pi = bpi * bpi + 4.0 * r1 * (r1 + bpi) - d2
     regular = f_pi >= 0.0
-    if not np.all(regular):
+    all_regular = bool(regular.all())
+    if not all_regular:
         delta = np.where(regular, delta, 0.5 * math.pi)
-    # safeguarded Newton on the bracket (0, pi] where f is strictly increasing
+    # safeguarded Newton on the bracket (0, pi] where f is strictly increasing; the
+    # arithmetic is that of _f_and_df, inlined, and the reductions are array methods
+    # (the per-call overhead of np.all matters at ~3 steps x 220 links x 240 calls)
     lo = np.zeros_like(theta1)
     hi = np.full_like(theta1, math.pi)
+    two_b = 2.0 * b
+    four_b_r1 = 4.0 * b * r1
+    four_r1 = 4.0 * r1
     for _ in range(_MAX_NEWTON):
-        f, df = _f_and_df(b, r1, d2, delta)
+        half = 0.5 * delta
+        sh = np.sin(half)
+        sh2 = sh * sh
+        bd = b * delta
+        r1r2 = four_r1 * (r1 + bd)
+        f = bd * bd + r1r2 * sh2 - d2
+        df = two_b * bd + four_b_r1 * sh2 + r1r2 * sh * np.cos(half)
         neg = f < 0.0
         lo = np.where(neg, delta, lo)
         hi = np.where(neg, hi, delta)
         new = delta - f / df
         bad = (new < lo) | (new > hi)
-        if np.any(bad):
+        if bad.any():
             new = np.where(bad, 0.5 * (lo + hi), new)
         step = new - delta
         delta = new
-        if np.all((np.abs(step) <= _REL_STEP_TOL * (theta1 + delta)) | ~regular):
+        converged = np.abs(step) <= _REL_STEP_TOL * (theta1 + delta)
+        if converged.all() or (not all_regular and (converged | ~regular).all()):
             break
-    if not np.all(regular):
+    if not all_regular:
         idx = np.flatnonzero(~regular)
         for i in idx:  # rare: handle within about d/2 of the centre
             delta[i] = _first_root_beyond_pi(b, float(r1[i]), d)

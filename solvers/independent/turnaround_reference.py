@@ -132,18 +132,27 @@ def _spiral_tangent(b: float, theta):
 def spiral_angle(pitch: float, s: np.ndarray) -> np.ndarray:
     """Polar angle with spiral arc length ``s`` (> 0) from the centre, to rounding.
 
+    Newton's method on s(theta) = s, run to convergence; see :func:`_spiral_angle`.
+    """
+    return _spiral_angle(require_positive("pitch", pitch) / (2 * math.pi), np.asarray(s, float))
+
+
+def _spiral_angle(b: float, s: np.ndarray) -> np.ndarray:
+    """:func:`spiral_angle` for ``b = pitch / (2 pi)``, unchecked (the hot path of the chain).
+
     Newton's method from sqrt(2 s / b), which over-estimates the root
     (s(theta) >= b theta^2 / 2); s is increasing and convex, so the iterates
-    decrease monotonically and stop when they no longer do.
+    decrease monotonically and stop when they no longer do. Each step evaluates
+    sqrt(1 + theta^2) once, for s(theta) and for s'(theta) = b sqrt(1 + theta^2).
     """
-    s = np.asarray(s, float)
-    b = require_positive("pitch", pitch) / (2 * math.pi)
     theta = np.sqrt(2 * s / b)
     for _ in range(_MAX_NEWTON):
-        step = (spiral.arc_length_b(b, theta) - s) / (b * np.sqrt(1 + theta * theta))
+        q = np.sqrt(1.0 + theta * theta)
+        step = (0.5 * b * (theta * q + np.arcsinh(theta)) - s) / (b * q)
         theta = theta - step
         if np.all(np.abs(step) <= 1e-15 * theta):
-            return theta - (spiral.arc_length_b(b, theta) - s) / (b * np.sqrt(1 + theta * theta))
+            q = np.sqrt(1.0 + theta * theta)
+            return theta - (0.5 * b * (theta * q + np.arcsinh(theta)) - s) / (b * q)
     raise RuntimeError("spiral arc length inversion did not converge")
 
 
@@ -226,30 +235,44 @@ def _arc_angle(curve: SCurve, u: np.ndarray, which: int) -> np.ndarray:
     return curve.start2 + ((-u - curve.length1) / curve.r2) * np.sign(curve.turn2)
 
 
+def _spiral_sample(curve: SCurve, s: np.ndarray, sign: float) -> tuple[np.ndarray, ...]:
+    """Points ``sign * p(theta)`` and unit tangents ``p'(theta) / |p'|`` at spiral arc length s."""
+    b = curve.b
+    theta = _spiral_angle(b, s)
+    c, sn = np.cos(theta), np.sin(theta)
+    r = b * theta
+    ax, ay = b * (c - theta * sn), b * (sn + theta * c)
+    norm = np.hypot(ax, ay)
+    return sign * (r * c), sign * (r * sn), ax / norm, ay / norm
+
+
 def _sample(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, ...]:
     """Points (x, y) and unit tangents dp/du (tx, ty) at ``u`` (any shape).
 
     The tangent points towards the tail, against the motion. On both spirals
     theta grows with the distance from the S-curve; on the out-spiral the point
     is -p(theta) and theta falls as u grows, so there too dp/du = p' / |p'|.
+    When every ``u`` is on one spiral (most calls of the chain) the pieces are not
+    masked; empty pieces are skipped.
     """
     u = np.asarray(u, float)
+    if u.size and u.min() >= 0:
+        return _spiral_sample(curve, curve.s_entry + u, 1.0)
+    if u.size and u.max() < -curve.length:
+        return _spiral_sample(curve, curve.s_entry - u - curve.length, -1.0)
     x, y, tx, ty = (np.empty(u.shape) for _ in range(4))
     inward, first, second, outward = _pieces(curve, u)
-    for mask, sign, s in (
-        (inward, 1.0, curve.s_entry + u[inward]),
-        (outward, -1.0, curve.s_entry - u[outward] - curve.length),
-    ):
-        theta = spiral_angle(curve.pitch, s)
-        px, py = spiral.spiral_points(curve.pitch, theta)
-        x[mask], y[mask] = sign * px, sign * py
-        ax, ay = _spiral_tangent(curve.b, theta)
-        norm = np.hypot(ax, ay)
-        tx[mask], ty[mask] = ax / norm, ay / norm
+    for mask, sign, shift in ((inward, 1.0, False), (outward, -1.0, True)):
+        if not mask.any():
+            continue
+        s = curve.s_entry - u[mask] - curve.length if shift else curve.s_entry + u[mask]
+        x[mask], y[mask], tx[mask], ty[mask] = _spiral_sample(curve, s, sign)
     for mask, which, centre, r, turn in (
         (first, 1, curve.centre1, curve.r1, curve.turn1),
         (second, 2, curve.centre2, curve.r2, curve.turn2),
     ):
+        if not mask.any():
+            continue
         phi = _arc_angle(curve, u[mask], which)
         x[mask] = centre[0] + r * np.cos(phi)
         y[mask] = centre[1] + r * np.sin(phi)
@@ -271,20 +294,26 @@ def tangents(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _distance_and_slope(curve: SCurve, w: np.ndarray, px: np.ndarray, py: np.ndarray):
-    """f(w) = |p(w) - p_front| and df/dw."""
+    """f(w) = |p(w) - p_front|, df/dw, and the sample (x, y, tx, ty) of the path at w."""
     qx, qy, tx, ty = _sample(curve, w)
     dx, dy = qx - px, qy - py
     f = np.hypot(dx, dy)
-    return f, (dx * tx + dy * ty) / f
+    return f, (dx * tx + dy * ty) / f, (qx, qy, tx, ty)
 
 
-def _next_handle(curve: SCurve, u: np.ndarray, d: float) -> np.ndarray:
-    """Smallest w > u with |p(w) - p(u)| = d, for every entry of ``u``."""
-    px, py = points(curve, u)
+def _next_handle(
+    curve: SCurve, u: np.ndarray, d: float, px: np.ndarray, py: np.ndarray
+) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """Smallest w > u with |p(w) - p(u)| = d, for every entry of ``u``.
+
+    ``(px, py)`` is p(u). Returns w and the sample (x, y, tx, ty) of the path at w,
+    which the chain reuses as the next handle's front point. Newton's method starts
+    at the point where the tracing stopped, from the residual already evaluated there.
+    """
     bound = 2 / d + curve.max_curvature
     lo = u + d
     for _ in range(_MAX_TRACE):
-        f, slope = _distance_and_slope(curve, lo, px, py)
+        f, slope, _ = _distance_and_slope(curve, lo, px, py)
         gap = np.maximum(d - f, 0.0)
         safe = (slope > 0) & (gap <= 0.5 * d) & (gap <= slope * slope / (4 * bound))
         if np.all(safe):
@@ -293,16 +322,40 @@ def _next_handle(curve: SCurve, u: np.ndarray, d: float) -> np.ndarray:
     else:
         raise RuntimeError("sphere tracing did not reach the nearest root")
     w = lo
-    for _ in range(_MAX_NEWTON):
-        f, slope = _distance_and_slope(curve, w, px, py)
+    for i in range(_MAX_NEWTON):
+        if i:
+            f, slope, _ = _distance_and_slope(curve, w, px, py)
         step = (d - f) / slope
         w = w + step
         if np.all(np.abs(step) <= _NEWTON_STEP_TOL):
             break
-    f, _ = _distance_and_slope(curve, w, px, py)
+    f, _, sample = _distance_and_slope(curve, w, px, py)
     if not (np.all(np.abs(f - d) <= _ROOT_TOL) and np.all(w >= lo)):
         raise RuntimeError("Newton's method did not converge to the nearest root")
-    return w
+    return w, sample
+
+
+def _chain_sampled(
+    curve: SCurve, link_lengths: np.ndarray, times: np.ndarray, head_speed: float
+) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """:func:`chain`, and the sample (x, y, tx, ty) of the path at every handle."""
+    d = np.asarray(link_lengths, float)
+    if d.ndim != 1 or d.size == 0 or not np.all(np.isfinite(d) & (d > 0)):
+        raise ValueError("link_lengths must be a non-empty 1-D array of finite values > 0")
+    t = np.asarray(times, float)
+    if t.ndim != 1 or not np.all(np.isfinite(t)):
+        raise ValueError("times must be a 1-D array of finite values")
+    u = np.empty((d.size + 1, t.size))
+    sample = tuple(np.empty((d.size + 1, t.size)) for _ in range(4))
+    u[0] = -require_positive("head_speed", head_speed) * t
+    front = _sample(curve, u[0])
+    for part, values in zip(sample, front, strict=True):
+        part[0] = values
+    for k in range(d.size):
+        u[k + 1], front = _next_handle(curve, u[k], float(d[k]), front[0], front[1])
+        for part, values in zip(sample, front, strict=True):
+            part[k + 1] = values
+    return u, sample
 
 
 def chain(
@@ -325,17 +378,7 @@ def chain(
     -------
     numpy.ndarray, shape (n_links + 1, n_times)
     """
-    d = np.asarray(link_lengths, float)
-    if d.ndim != 1 or d.size == 0 or not np.all(np.isfinite(d) & (d > 0)):
-        raise ValueError("link_lengths must be a non-empty 1-D array of finite values > 0")
-    t = np.asarray(times, float)
-    if t.ndim != 1 or not np.all(np.isfinite(t)):
-        raise ValueError("times must be a 1-D array of finite values")
-    u = np.empty((d.size + 1, t.size))
-    u[0] = -require_positive("head_speed", head_speed) * t
-    for k in range(d.size):
-        u[k + 1] = _next_handle(curve, u[k], float(d[k]))
-    return u
+    return _chain_sampled(curve, link_lengths, times, head_speed)[0]
 
 
 def rigid_bench_speeds(curve: SCurve, u: np.ndarray, head_speed: float) -> np.ndarray:
@@ -343,11 +386,15 @@ def rigid_bench_speeds(curve: SCurve, u: np.ndarray, head_speed: float) -> np.nd
     return np.abs(_rigid_bench_rates(curve, u, head_speed))
 
 
-def _rigid_bench_rates(curve: SCurve, u: np.ndarray, head_speed: float) -> np.ndarray:
-    """-du/dt of every handle (> 0: moving the head's way) by the rigid-bench rule."""
+def _rigid_bench_rates(
+    curve: SCurve, u: np.ndarray, head_speed: float, sample: tuple | None = None
+) -> np.ndarray:
+    """-du/dt of every handle (> 0: moving the head's way) by the rigid-bench rule.
+
+    ``sample`` is the path's (x, y, tx, ty) at ``u`` if the caller has it already.
+    """
     u = np.asarray(u, float)
-    x, y = points(curve, u)
-    tx, ty = tangents(curve, u)
+    x, y, tx, ty = _sample(curve, u) if sample is None else sample
     ex, ey = x[:-1] - x[1:], y[:-1] - y[1:]
     ratio = (tx[:-1] * ex + ty[:-1] * ey) / (tx[1:] * ex + ty[1:] * ey)
     rate = np.empty(u.shape)
@@ -360,15 +407,15 @@ def motion(curve: SCurve, link_lengths: np.ndarray, head_speed: float):
     """``motion(times) -> (x, y, vx, vy)`` of all handles, for the exact certificate.
 
     The velocity of a handle is its rate times the unit tangent, against the
-    tangent's direction (the tangent points towards the tail).
+    tangent's direction (the tangent points towards the tail). The points and
+    tangents are those the chain solver evaluated at the handles.
     """
     links = np.asarray(link_lengths, float)
 
     def positions_and_velocities(times: np.ndarray):
-        u = chain(curve, links, np.asarray(times, float), head_speed)
-        x, y = points(curve, u)
-        tx, ty = tangents(curve, u)
-        rate = _rigid_bench_rates(curve, u, head_speed)
+        u, sample = _chain_sampled(curve, links, np.asarray(times, float), head_speed)
+        x, y, tx, ty = sample
+        rate = _rigid_bench_rates(curve, u, head_speed, sample)
         return x, y, -rate * tx, -rate * ty
 
     return positions_and_velocities
