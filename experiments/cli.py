@@ -262,7 +262,11 @@ def _run_task(args: argparse.Namespace, progress: Progress) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``bench-dragon`` console script."""
-    parser = build_parser()
+    try:
+        parser = build_parser()
+    except KeyboardInterrupt:  # Ctrl-C while the modules load: nothing was written
+        print("bench-dragon: interrupted; no file was written", file=sys.stderr)
+        return 130
     args = parser.parse_args(argv)
     progress = Progress(args.task, stream=None if args.quiet else sys.stderr)
     try:

@@ -70,8 +70,8 @@ class Task:
         return {f.name: field_spec(f) for f in self.fields()}
 
     def defaults(self) -> dict[str, Any]:
-        """Key -> the contest's value."""
-        return self.section(*self.resolve({}))
+        """Key -> the contest's value: each field's default, read without solving anything."""
+        return {f.name: f.default for f in self.fields()}
 
     def resolve(self, values: Mapping[str, Any]) -> tuple[Any, Any]:
         """The scenario and settings objects for these values (missing keys: defaults).

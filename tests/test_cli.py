@@ -247,3 +247,11 @@ def test_all_takes_only_the_dragon_from_a_scenario_file(tmp_path):
     assert done.returncode == 2
     assert "unknown key 'pitch'; allowed keys: n_benches, head_length" in done.stderr
     assert not out.exists()
+
+
+def test_the_defaults_shown_in_help_are_the_resolved_scenarios():
+    """``Task.defaults`` reads the field defaults without solving; they must be what runs."""
+    from experiments.tasks import BY_NAME
+
+    for task in BY_NAME.values():
+        assert task.defaults() == task.section(*task.resolve({})), task.name
