@@ -179,3 +179,95 @@ def test_time_past_the_centre_is_refused():
     assert 400 < latest < reference.arc_length(0.55, 32 * math.pi)
     with pytest.raises(ValueError, match=r"times must be <= 432\.\d+ s"):
         coiling_trajectory(np.array([0.0, 500.0]))
+
+
+def _far_root_cases():
+    """(dragon, u) pairs that the nearest-root check must reject (see the tests above)."""
+    spiral = ArchimedeanSpiral(0.55)
+    good = coiling_trajectory(np.array([0.0, 7.0])).u
+    shifted = good.copy()
+    shifted[1:] += 2 * math.pi
+    late = good.copy()
+    late[150:] += 2 * math.pi  # a wrong root deep in the chain, in both columns
+    return spiral, [(DRAGON, shifted, "handle 1 "), (DRAGON, late, "handle 150 ")]
+
+
+def test_check_with_known_points_decides_as_without():
+    """Handing the handles' points to the check changes none of its verdicts or messages."""
+    spiral, cases = _far_root_cases()
+    evaluator = PathEvaluator(spiral, spiral.params)
+    for dragon, u, handle in cases:
+        points = evaluator.points(u)
+        with pytest.raises(WrongRootError, match=handle) as plain:
+            check_nearest_roots(evaluator, dragon, u, np.array([0.0, 7.0]))
+        with pytest.raises(WrongRootError, match=handle) as known:
+            check_nearest_roots(evaluator, dragon, u, np.array([0.0, 7.0]), points=points)
+        assert str(plain.value) == str(known.value)
+    good = coiling_trajectory(np.array([0.0, 7.0])).u
+    check_nearest_roots(
+        evaluator, DRAGON, good, np.array([0.0, 7.0]), points=evaluator.points(good)
+    )
+
+
+def test_check_evaluates_the_last_sample_where_it_is_not_the_next_handle():
+    """Where u_k + (u_{k+1} - u_k) does not round to u_{k+1}, the given point is not used.
+
+    On the turnaround path u crosses zero; -0.75 + fl(0.25 + 2^-54 + 0.75) = 0.25, not
+    0.25 + 2^-54, so the last sample of link 0 is not handle 1 and must be evaluated.
+    """
+    from formulation.turnaround import s_curve
+    from solvers.numerics.roots import SAMPLES_PER_LINK, _samples_with_known_end
+    from solvers.tasks.turnaround import TurnaroundPath
+
+    geometry = s_curve(1.7, 4.5, 2.0)
+    evaluator = PathEvaluator(TurnaroundPath(geometry), geometry.path_params())
+    three = Dragon(n_benches=2, head_length=DRAGON.head_length)
+    u = np.array([[-0.75], [0.25 + 2.0**-54], [1.2]])
+    step = np.diff(u, axis=0)
+    assert u[0, 0] + step[0, 0] != u[1, 0] and u[1, 0] + step[1, 0] == u[2, 0]
+    x, y = evaluator.points(u)
+    check_nearest_roots(evaluator, three, u, np.array([0.0]))
+    check_nearest_roots(evaluator, three, u, np.array([0.0]), points=(x, y))
+    fractions = np.arange(1, SAMPLES_PER_LINK + 1) / SAMPLES_PER_LINK
+    inner = u[:-1, None, :] + fractions[None, :, None] * step[:, None, :]
+    ahead_x, ahead_y = _samples_with_known_end(evaluator, inner, u, (x + np.nan, y + np.nan))
+    expected_x, expected_y = evaluator.points(inner)
+    # Link 0's last sample is evaluated (not the given NaN), link 1's is taken as given.
+    assert np.array_equal(ahead_x[0], expected_x[0]) and np.array_equal(ahead_y[0], expected_y[0])
+    assert np.isnan(ahead_x[1, -1]).all() and np.isnan(ahead_y[1, -1]).all()
+    assert np.array_equal(ahead_x[1, :-1], expected_x[1, :-1])
+
+
+@pytest.mark.parametrize("size", [1, 4095, 4096, 4097, 3 * 4096 + 5])
+def test_chunked_path_evaluation_is_bitwise_the_scalar_function(size):
+    """The fixed-size chunks give what the scalar function gives, for every column."""
+    from formulation.paths import path_function
+    from solvers.numerics.path_eval import CHUNK
+
+    assert CHUNK == 4096
+    spiral = ArchimedeanSpiral(0.55)
+    evaluator = PathEvaluator(spiral, spiral.params)
+    u = np.random.default_rng(size).uniform(0.0, 300.0, size)
+    sample = evaluator(u.reshape(1, -1))
+    assert sample.x.shape == (1, size)
+    full = path_function(spiral)
+    picks = np.unique(np.r_[0, size - 1, np.random.default_rng(1).integers(0, size, 20)])
+    for j in picks:
+        expected = [float(v) for v in full(u[j], spiral.params)]
+        got = [float(getattr(sample, f)[0, j]) for f in ("x", "y", "dx_du", "dy_du", "s", "ds_du")]
+        assert got == expected
+    x, y = evaluator.points(u)
+    assert np.array_equal(x, sample.x[0]) and np.array_equal(y, sample.y[0])
+
+
+def test_cached_guess_map_equals_chain_guess():
+    from solvers.numerics.initial_guess import chain_guess, head_parameters
+
+    spiral = ArchimedeanSpiral(0.55)
+    solver = TrajectorySolver(spiral, DRAGON, 3)
+    evaluator = PathEvaluator(spiral, spiral.params)
+    head = head_parameters(evaluator, np.array([400.0, 390.0, 380.0]), 32 * math.pi)
+    mapped = solver._mapped_guess()
+    assert solver._mapped_guess() is mapped  # built once
+    got = np.asarray(mapped(head.reshape(1, -1), spiral.params), float)
+    assert np.array_equal(got, chain_guess(solver.guess, head, spiral.params))

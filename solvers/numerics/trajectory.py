@@ -21,6 +21,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -28,7 +29,7 @@ import scipy.sparse.linalg as spla
 from formulation.dragon import Dragon
 from formulation.paths import Path
 from formulation.trajectory import trajectory_nlp
-from solvers.numerics.initial_guess import chain_guess, chain_guess_function, head_parameters
+from solvers.numerics.initial_guess import chain_guess_function, head_parameters
 from solvers.numerics.ipopt import IpoptProblem, IpoptSettings, SolveError
 from solvers.numerics.path_eval import PathEvaluator
 from solvers.numerics.roots import check_nearest_roots
@@ -98,6 +99,8 @@ class TrajectorySolver:
         self.model = trajectory_nlp(path, dragon, n_times)
         self.problem = IpoptProblem(self.model.nlp, settings, "trajectory")
         self.guess = chain_guess_function(path, dragon)
+        self._guess_map: tuple[ca.Function, ca.Function] | None = None
+        self._pattern: tuple[np.ndarray, np.ndarray] | None = None
         self.build_seconds = time.perf_counter() - started
 
     def solve(
@@ -139,17 +142,19 @@ class TrajectorySolver:
         clock = {"build": self.build_seconds}
 
         started = time.perf_counter()
-        target = evaluator.arc_length(np.array([head_start]))[0] - head_speed * times
+        start_s = evaluator.arc_length(np.array([head_start]))[0]
+        target = start_s - head_speed * times
         floor = self.path.min_parameter
         if np.isfinite(floor):
             floor_s = evaluator.arc_length(np.array([floor]))[0]
             if np.any(target <= floor_s):
-                reach = (evaluator.arc_length(np.array([head_start]))[0] - floor_s) / head_speed
+                reach = (start_s - floor_s) / head_speed
                 raise ValueError(
                     f"times must be < {reach:.6f} s: later the head would pass the start "
                     f"of the path (the spiral's centre); got max time {times.max()} s"
                 )
-        guess = chain_guess(self.guess, head_parameters(evaluator, target, head_start), q)
+        head = head_parameters(evaluator, target, head_start)
+        guess = np.asarray(self._mapped_guess()(head.reshape(1, -1), q), float)
         clock["guess"] = time.perf_counter() - started
 
         started = time.perf_counter()
@@ -165,7 +170,7 @@ class TrajectorySolver:
         clock["speeds"] = time.perf_counter() - started
 
         started = time.perf_counter()
-        check_nearest_roots(evaluator, self.dragon, u, times)
+        check_nearest_roots(evaluator, self.dragon, u, times, points=(sample.x, sample.y))
         link = np.hypot(np.diff(sample.x, axis=0), np.diff(sample.y, axis=0))
         link_residual = float(np.max(np.abs(link - self.dragon.link_lengths[:, None])))
         head_residual = float(np.max(np.abs(sample.s[0] - target)))
@@ -201,11 +206,25 @@ class TrajectorySolver:
             seconds=clock,
         )
 
+    def _mapped_guess(self) -> ca.Function:
+        """``self.guess`` mapped over the model's time slices, built once per guess function.
+
+        The guess evaluates to the same numbers as
+        :func:`solvers.numerics.initial_guess.chain_guess`, which would build the
+        map again at every solve. Keyed on the function itself, because a
+        subclass may replace ``self.guess`` after construction.
+        """
+        cached = self._guess_map
+        if cached is None or cached[0] is not self.guess:
+            cached = (self.guess, self.guess.map(self.model.n_times, "serial"))
+            self._guess_map = cached
+        return cached[1]
+
     def _parameter_rates(self, u: np.ndarray, times: np.ndarray, q: np.ndarray) -> np.ndarray:
         """du/dt by the implicit-function theorem, shape (n_handles, n_times)."""
         dg_du, dg_dt = self.model.sensitivity(u, times.reshape(1, -1), q)
         n, blocks = u.shape
-        rows, cols = (np.asarray(index) for index in dg_du.sparsity().get_triplet())
+        rows, cols = self._sensitivity_pattern()
         values = np.asarray(dg_du.nonzeros())
         rhs = -np.asarray(dg_dt, float)
         local = cols % n
@@ -213,6 +232,17 @@ class TrajectorySolver:
             return _forward_substitution(rows, local, cols // n, values, rhs)
         jacobian = sp.csc_matrix((values, (rows + n * (cols // n), cols)), shape=(n * blocks,) * 2)
         return self.model.unpack(spla.spsolve(jacobian, rhs.T.ravel()))
+
+    def _sensitivity_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of the nonzeros of dg/du, read once per solver.
+
+        Every output of ``model.sensitivity`` has the function's declared
+        sparsity, so the pattern does not change between solves.
+        """
+        if self._pattern is None:
+            sparsity = self.model.sensitivity.sparsity_out(0)
+            self._pattern = tuple(np.asarray(index) for index in sparsity.get_triplet())
+        return self._pattern
 
 
 def _forward_substitution(rows, cols, blocks, values, rhs) -> np.ndarray:
