@@ -173,6 +173,7 @@ def test_contact_is_not_monotone_in_time(contest):
     assert inside.gap_lo <= 0.0 and inside.min_gap_bound <= inside.gap_lo
 
 
+@pytest.mark.slow
 # --------------------------------------------------------------------------- #
 # other speeds, pitches and intervals
 # --------------------------------------------------------------------------- #
@@ -200,6 +201,7 @@ def test_smaller_pitch_contacts_earlier():
     assert gaps[:, 0].min() > 0.0 and gaps[:, 1].min() <= 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("pitch", [0.8, 1.0])
 def test_wider_pitches_never_touch_within_the_model(pitch):
     """Pitches 0.8 and 1.0 m: no contact until the head reaches the half-turn radius.

@@ -75,6 +75,7 @@ def test_q1_table_rows(q1_run):
     assert len(lines) == 1 + 7 * 3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("option", "value", "needle"),
     [
@@ -149,7 +150,17 @@ BAD_VALUES = [
 ]
 
 
-@pytest.mark.parametrize(("task", "option", "value", "needle"), BAD_VALUES)
+def _first_per_task_fast(cases: list[tuple]) -> list:
+    """Each task's first case in the fast tier, the rest (one subprocess each) in the slow."""
+    seen: set[str] = set()
+    tiered = []
+    for case in cases:
+        tiered.append(case if case[0] not in seen else pytest.param(*case, marks=pytest.mark.slow))
+        seen.add(case[0])
+    return tiered
+
+
+@pytest.mark.parametrize(("task", "option", "value", "needle"), _first_per_task_fast(BAD_VALUES))
 def test_every_task_refuses_bad_values(tmp_path, task, option, value, needle):
     """A one-line message naming the option, exit status 2, no traceback, no file."""
     out = tmp_path / "out"
@@ -180,6 +191,7 @@ def test_output_path_that_is_a_file(tmp_path, task):
     assert "Traceback" not in done.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay", [0.8, 2.5, 4.0])
 def test_interrupt_leaves_no_half_written_file(tmp_path, delay):
     """Ctrl-C at some moment of a run: exit 130, no temporary file, every file complete."""

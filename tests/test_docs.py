@@ -107,9 +107,18 @@ def same_output(actual: str, expected: str) -> bool:
 
 
 PAGES_WITH_CODE = [page for page in PAGES if page_cases(page)]
+SLOW_PAGES = {"your-own-variant.md", "05-speed-limit.md", "03-min-pitch.md"}
+"""Pages whose blocks take more than a few seconds (whole tasks): the slow tier runs them."""
 
 
-@pytest.mark.parametrize("page", PAGES_WITH_CODE, ids=[p.name for p in PAGES_WITH_CODE])
+@pytest.mark.parametrize(
+    "page",
+    [
+        pytest.param(page, marks=pytest.mark.slow) if page.name in SLOW_PAGES else page
+        for page in PAGES_WITH_CODE
+    ],
+    ids=[p.name for p in PAGES_WITH_CODE],
+)
 def test_code_blocks_run_and_print_what_the_page_shows(page, tmp_path, monkeypatch):
     matplotlib = pytest.importorskip("matplotlib")
     matplotlib.use("Agg")

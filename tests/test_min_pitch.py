@@ -51,18 +51,21 @@ def contest():
     return min_pitch(pitches=(0.44, 0.45, 0.46), bisect=True)
 
 
+@pytest.mark.slow
 def test_contest_min_pitch(contest):
     check(contest, 4.5)
     # the head bench is the one that grazes: the longest bench on the tightest turn
     assert 0 in (contest.contact.corner_bench, contest.contact.edge_bench)
 
 
+@pytest.mark.slow
 def test_contest_binding_moment_is_before_the_disc(contest):
     """The nearest miss happens while the head is still outside the disc, not at its edge."""
     assert not contest.at_end
     assert contest.head_radius > 4.5 + 0.01
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("radius", "pitches"), [(3.5, (0.48, 0.49, 0.50)), (5.5, (0.42, 0.43, 0.44))]
 )

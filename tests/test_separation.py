@@ -70,6 +70,7 @@ length = st.floats(0.5, 4.0)
 width = st.floats(0.1, 1.0)
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(coordinate, coordinate, angle, length, width, angle, length, width)
 def test_random_pairs_agree_with_exact_test(cx, cy, angle_a, la, wa, angle_b, lb, wb):

@@ -80,6 +80,7 @@ def test_soak_coiling_motion(dragon, pitch, start_turn, head_speed, fraction):
         assert finite(result.x, result.y, result.speed)
 
 
+@pytest.mark.slow
 @settings(SOAK, max_examples=20)
 @given(
     dragon=dragons,
@@ -116,6 +117,7 @@ def test_soak_min_pitch(dragon, low, radius):
         assert result.verified  # the bisection ran and agreed (else MinPitchError)
 
 
+@pytest.mark.slow
 @settings(SOAK, max_examples=15)
 @given(
     dragon=dragons,

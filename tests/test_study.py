@@ -101,6 +101,7 @@ def test_run_variant_never_raises_for_a_bad_value():
     assert row["error"].startswith("ValueError: pitch must be a finite number")
 
 
+@pytest.mark.slow
 def test_cli_study_ctrl_c_keeps_a_valid_table_and_the_rerun_completes(tmp_path):
     out = tmp_path / "out"
     command = [sys.executable, "-m", "experiments.cli", "study", "q2"]

@@ -63,6 +63,7 @@ def test_contest_contact_is_the_head_bench_on_the_next_turn(contest):
     assert contest.certificate.min_gap_bound > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("pitch", "head_speed"), [(0.6, 1.0), (0.62, 1.5), (0.5, 0.8)])
 def test_other_pitches(pitch, head_speed):
     found = termination(pitch=pitch, head_speed=head_speed)
@@ -72,6 +73,7 @@ def test_other_pitches(pitch, head_speed):
     assert exact_gaps(pitch, head_speed, 16.0, found.time).min() >= -CONTACT
 
 
+@pytest.mark.slow
 def test_head_speed_scales_time(contest):
     """The chain depends on the distance travelled v t only: doubling v halves the time."""
     fast = termination(head_speed=2.0)
@@ -95,6 +97,7 @@ def test_bad_parameters_are_refused():
         termination(pitch=0.35)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("pitch", [0.8, 1.0])
 def test_no_contact_case_gives_a_clear_message(pitch):
     """From 0.64 m on nothing touches before the head is within the half-turn radius.

@@ -338,6 +338,7 @@ def test_times_outside_the_model_are_refused():
 # --- the task script -----------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_run_writes_every_file(tmp_path):
     summary = run(TurnaroundScenario(), None, tmp_path)
     for name in (

@@ -128,6 +128,7 @@ def files_in(directory: Path) -> list[str]:
 # The filled workbooks
 
 
+@pytest.mark.slow
 def test_sheets_are_the_templates(written: Written) -> None:
     assert written.out.sheetnames == written.reference.sheetnames
     assert set(written.data) <= set(written.out.sheetnames)
