@@ -1,0 +1,85 @@
+"""The project's tools around the tasks: the benchmark, its yardstick, the docs' studies, the
+vendored math renderer. Each is checked without doing its full (slow or networked) job."""
+
+from __future__ import annotations
+
+import io
+import math
+import tarfile
+from pathlib import Path
+
+import numpy as np
+import openpyxl
+import pytest
+
+from experiments import benchmark, docs_studies, vendor_docs_assets
+from experiments.baselines import plain_q1
+from experiments.study import plan_study
+from solvers.independent import reference
+
+
+def test_benchmark_takes_medians_and_every_case_has_a_known_target():
+    times = iter([0.3, 0.1, 0.2])
+    median, runs = benchmark.median_seconds(lambda: next(times), 3)
+    assert (median, runs) == (0.2, [0.3, 0.1, 0.2])  # reported durations are used as given
+    names = [name for name, *_ in benchmark.CASES]
+    assert len(names) == len(set(names))
+    for name, run, target, weight in benchmark.CASES:
+        assert callable(run) and weight > 0, name
+        assert target is None or target > 0, name
+    assert benchmark.main(["--only", "no case has this name", "--repeat", "1"]) == 0
+
+
+def test_the_yardstick_writes_the_independent_solution(tmp_path):
+    """The plain script fills result1.xlsx with the reference solver's numbers, by hand."""
+    plain_q1.main(tmp_path)
+    book = openpyxl.load_workbook(tmp_path / "result1.xlsx", read_only=True)
+    head = next(book["位置"].iter_rows(min_row=2, max_row=2, min_col=2, values_only=True))
+    theta = reference.spiral_chain(
+        0.55, np.r_[2.86, np.full(222, 1.65)], np.arange(301.0), 1.0, 32 * math.pi
+    )
+    x, _ = reference.spiral_points(0.55, theta)
+    assert head[0] == pytest.approx(8.8, abs=5e-7)  # the head at t = 0, by hand
+    assert np.max(np.abs(np.array(head, float) - x[0])) <= 5e-7
+
+
+@pytest.mark.parametrize("name", sorted(docs_studies.DOCS_STUDIES))
+def test_the_docs_studies_are_valid_plans_whose_figures_the_docs_show(name):
+    from experiments.docs_figures import figures_shown
+
+    task, base, grid = docs_studies.DOCS_STUDIES[name]
+    plan = plan_study(task, base, grid)
+    assert len(plan.rows()) == math.prod(len(v) for v in grid.values())
+    assert f"{name}.png" in figures_shown()
+
+
+def _tarball(path: Path, names: list[str]) -> Path:
+    with tarfile.open(path, "w:gz") as tar:
+        for name in names:
+            data = name.encode()
+            info = tarfile.TarInfo(name)
+            info.size = len(data)
+            tar.addfile(info, io.BytesIO(data))
+    return path
+
+
+def test_the_vendoring_keeps_only_what_the_site_loads(tmp_path):
+    names = [
+        "package/LICENSE",
+        "package/es5/tex-mml-chtml.js",
+        "package/es5/tex-svg.js",
+        "package/es5/output/chtml/fonts/woff-v2/MathJax_Main-Regular.woff",
+        "package/es5/input/tex/extensions/boldsymbol.js",
+        "package/es5/input/tex/extensions/all-packages.js",
+        "package/ts/core.ts",
+    ]
+    kept = vendor_docs_assets.extract(_tarball(tmp_path / "m.tgz", names), tmp_path / "out")
+    assert kept == [
+        "LICENSE",
+        "input/tex/extensions/boldsymbol.js",
+        "output/chtml/fonts/woff-v2/MathJax_Main-Regular.woff",
+        "tex-mml-chtml.js",
+    ]
+    assert (tmp_path / "out" / "SOURCE.txt").read_text("utf-8").startswith("MathJax 3.2.2")
+    committed = vendor_docs_assets.DEST
+    assert (committed / "tex-mml-chtml.js").is_file() and (committed / "LICENSE").is_file()
