@@ -29,6 +29,7 @@ markdown_extensions:
   - tables
   - admonition
   - attr_list
+  - def_list
   - toc:
       permalink: true
   - pymdownx.arithmatex:
