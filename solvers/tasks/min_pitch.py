@@ -34,6 +34,7 @@ import numpy as np
 from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.grazing import Contact, grazing_nlp
 from formulation.paths import ArchimedeanSpiral
+from formulation.validation import require_positive
 from solvers.independent import certificate as cert
 from solvers.independent import rectangles
 from solvers.numerics.ipopt import IpoptProblem, IpoptSettings
@@ -103,12 +104,8 @@ def approach_end(pitch: float, radius: float, start_turn: float, head_speed: flo
     ValueError
         If the radius is not positive, or the head starts inside the disc.
     """
-    if not (math.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius must be a finite number > 0 m, got {radius!r}")
-    if not (math.isfinite(head_speed) and 0 < head_speed <= MAX_HEAD_SPEED):
-        raise ValueError(
-            f"head_speed must be a finite number in (0, {MAX_HEAD_SPEED:g}] m/s, got {head_speed!r}"
-        )
+    radius = require_positive("radius", radius, "m")
+    head_speed = require_positive("head_speed", head_speed, "m/s", MAX_HEAD_SPEED)
     spiral = ArchimedeanSpiral(pitch)
     start = spiral.polar_angle_of_turn(start_turn)
     if radius >= spiral.b * start:

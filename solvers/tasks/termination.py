@@ -32,6 +32,7 @@ from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.grazing import Contact
 from formulation.paths import ArchimedeanSpiral
 from formulation.termination import termination_nlp
+from formulation.validation import require_number
 from solvers.independent import certificate as cert
 from solvers.independent import rectangles
 from solvers.numerics.ipopt import IpoptProblem, IpoptSettings, SolveError
@@ -138,8 +139,7 @@ def termination(
     """
     clock: dict[str, float] = {}
     started = time.perf_counter()
-    if not (isinstance(t_start, (int, float)) and math.isfinite(t_start) and t_start >= 0):
-        raise ValueError(f"t_start must be a finite number >= 0 s, got {t_start!r}")
+    t_start = require_number("t_start", t_start, 0.0, unit="s", low_open=False)
     start = coiling_trajectory(np.array([t_start]), pitch, start_turn, head_speed, dragon)
     _require_apart(start, dragon, t_start)
     t_end = reachable_time(dragon, pitch, start_turn, head_speed)
