@@ -35,7 +35,7 @@ import numpy as np
 
 from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.turnaround import MAX_RADIUS, TurnaroundGeometry, s_curve
-from formulation.validation import check_fields, field_spec, spec
+from formulation.validation import check_fields, spec
 from solvers.tasks import coiling
 
 T = TypeVar("T")
@@ -526,20 +526,3 @@ class SpeedLimitSettings:
 
     def __post_init__(self) -> None:
         check_fields(self)
-
-
-def spec_of(cls: type, name: str) -> dict:
-    """The :func:`formulation.validation.spec` metadata of field ``name`` of ``cls``."""
-    for item in dataclasses.fields(cls):
-        if item.name == name:
-            found = field_spec(item)
-            if found is not None:
-                return found
-    raise KeyError(name)
-
-
-def settings_fields(settings_class: type | None) -> Sequence[dataclasses.Field]:
-    """The validated fields of a task's settings class (none if it has no settings)."""
-    if settings_class is None:
-        return ()
-    return [f for f in dataclasses.fields(settings_class) if field_spec(f) is not None]

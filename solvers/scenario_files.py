@@ -22,9 +22,8 @@ range.
 from __future__ import annotations
 
 import json
-import math
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -96,8 +95,6 @@ def check_scenario_values(
         )
     checked = {}
     for key, value in values.items():
-        if isinstance(value, float) and not math.isfinite(value):
-            value = float(value)  # still refused below, with the allowed range
         try:
             checked[key] = check_value(key, value, specs[key])
         except ValueError as error:
@@ -109,8 +106,3 @@ def load_scenario(path: str | Path, specs: Mapping[str, dict]) -> dict[str, Any]
     """Read and check a scenario file against the allowed keys: :func:`read_scenario_file`
     then :func:`check_scenario_values`."""
     return check_scenario_values(read_scenario_file(path), specs, str(path))
-
-
-def key_specs(fields: Sequence[Any]) -> dict[str, dict]:
-    """name -> spec metadata for dataclass fields that carry one."""
-    return {f.name: f.metadata["spec"] for f in fields if "spec" in f.metadata}
