@@ -149,10 +149,12 @@ class TurnaroundGeometry:
     ----------
     pitch, radius, ratio
         Spiral pitch (m), disc radius R (m), r1 / r2.
-    entry_theta
-        Polar angle of the entry point on the in-spiral (rad).
+    entry_theta, exit_theta
+        Polar angles (rad) of the entry point P = p(theta_E) on the in-spiral
+        and of the exit point X = -p(theta_X) on the out-spiral; the contest's
+        S-curve has theta_X = theta_E, i.e. X = -P.
     entry, exit, tangent_point
-        P, X = -P and the point J where the arcs touch (m).
+        P, X and the point J where the arcs touch (m).
     arc1, arc2
         The first arc (radius ratio * r2, clockwise) and the second.
     """
@@ -166,6 +168,16 @@ class TurnaroundGeometry:
     tangent_point: tuple[float, float]
     arc1: Arc
     arc2: Arc
+    exit_theta: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.exit_theta is None:
+            object.__setattr__(self, "exit_theta", self.entry_theta)
+
+    @property
+    def symmetric(self) -> bool:
+        """Whether the exit mirrors the entry (X = -P), as in the contest."""
+        return self.exit_theta == self.entry_theta
 
     @property
     def length(self) -> float:
@@ -185,7 +197,7 @@ class TurnaroundGeometry:
     def path_params(self) -> np.ndarray:
         """The shape constants ``q`` of :class:`TurnaroundPath` (layout: its ``params``)."""
         arcs = [(*a.centre, a.radius, a.start_angle, a.turn) for a in (self.arc1, self.arc2)]
-        return np.array([self.pitch, self.entry_theta, *arcs[0], *arcs[1]], float)
+        return np.array([self.pitch, self.entry_theta, *arcs[0], *arcs[1], self.exit_theta], float)
 
     def as_dict(self) -> dict:
         """Plain numbers for a JSON summary."""
@@ -194,8 +206,13 @@ class TurnaroundGeometry:
             "disc_radius_m": self.radius,
             "ratio": self.ratio,
             "entry_polar_angle_rad": self.entry_theta,
+            "exit_polar_angle_rad": self.exit_theta,
             "length_m": self.length,
-            "length_formula_m": s_curve_length(self.pitch, self.radius, self.entry_theta),
+            "length_formula_m": (
+                s_curve_length(self.pitch, self.radius, self.entry_theta)
+                if self.symmetric
+                else None
+            ),
             "entry_m": list(self.entry),
             "tangent_point_m": list(self.tangent_point),
             "exit_m": list(self.exit),
@@ -204,14 +221,17 @@ class TurnaroundGeometry:
         }
 
 
-def _entry_theta(b: float, radius: float, entry_theta: float | None) -> float:
+def _entry_theta(
+    b: float, radius: float, entry_theta: float | None, name: str = "entry_theta"
+) -> float:
     limit = radius / b
     if entry_theta is None:
         return limit
-    theta = require_positive("entry_theta", entry_theta, "rad")
+    theta = require_positive(name, entry_theta, "rad")
+    point = "entry" if name == "entry_theta" else "exit"
     if theta > limit * (1 + 1e-12):
         raise ValueError(
-            f"entry_theta must be in (0, radius / b] = (0, {limit:.12g}] rad: the entry point "
+            f"{name} must be in (0, radius / b] = (0, {limit:.12g}] rad: the {point} point "
             f"must lie inside the disc of radius {radius} m, got {entry_theta!r} "
             f"(radius {b * theta:.6g} m)"
         )
@@ -219,7 +239,11 @@ def _entry_theta(b: float, radius: float, entry_theta: float | None) -> float:
 
 
 def s_curve(
-    pitch: float, radius: float, ratio: float, entry_theta: float | None = None
+    pitch: float,
+    radius: float,
+    ratio: float,
+    entry_theta: float | None = None,
+    exit_theta: float | None = None,
 ) -> TurnaroundGeometry:
     """Construct the S-curve in closed form (derivation in the module docstring).
 
@@ -234,6 +258,10 @@ def s_curve(
     entry_theta
         Polar angle (rad) of the entry point on the in-spiral, in
         (0, R / b]; default R / b, where the in-spiral meets the disc boundary.
+    exit_theta
+        Polar angle (rad) of the exit point -p(theta_X) on the out-spiral, in
+        (0, R / b]; default: the entry's, the contest's X = -P. Another exit
+        gives the general biarc of :mod:`formulation.biarc`.
 
     Raises
     ------
@@ -247,6 +275,10 @@ def s_curve(
     ratio = require_positive("ratio", ratio)
     b = pitch / (2 * math.pi)
     theta = _entry_theta(b, radius, entry_theta)
+    if exit_theta is not None:
+        exit_theta = _entry_theta(b, radius, exit_theta, "exit_theta")
+        if exit_theta != theta:
+            return _general_s_curve(pitch, radius, ratio, theta, exit_theta)
     r_entry = b * theta
     w = math.hypot(1.0, theta)
     cos_t, sin_t = math.cos(theta), math.sin(theta)
@@ -272,6 +304,30 @@ def s_curve(
         tangent_point=_pair(tangent_point),
         arc1=arc1,
         arc2=arc2,
+    )
+
+
+def _general_s_curve(
+    pitch: float, radius: float, ratio: float, entry_theta: float, exit_theta: float
+) -> TurnaroundGeometry:
+    """The biarc of :mod:`formulation.biarc` between p(entry_theta) and -p(exit_theta)."""
+    from formulation.biarc import biarc_constants_function
+
+    c = np.asarray(biarc_constants_function()(pitch, entry_theta, exit_theta, ratio)).ravel()
+    b = pitch / (2 * math.pi)
+    entry = b * entry_theta * np.array([math.cos(entry_theta), math.sin(entry_theta)])
+    exit_ = -b * exit_theta * np.array([math.cos(exit_theta), math.sin(exit_theta)])
+    return TurnaroundGeometry(
+        pitch=pitch,
+        radius=radius,
+        ratio=ratio,
+        entry_theta=entry_theta,
+        entry=_pair(entry),
+        exit=_pair(exit_),
+        tangent_point=(float(c[10]), float(c[11])),
+        arc1=Arc((float(c[0]), float(c[1])), float(c[2]), float(c[3]), float(c[4])),
+        arc2=Arc((float(c[5]), float(c[6])), float(c[7]), float(c[8]), float(c[9])),
+        exit_theta=exit_theta,
     )
 
 
@@ -347,7 +403,7 @@ class TurnaroundPath:
 
     @property
     def params(self) -> np.ndarray:
-        """``[pitch, entry_theta, arc 1 (cx, cy, r, start, turn), arc 2 (same)]``."""
+        """``[pitch, entry_theta, arc 1 (cx, cy, r, start, turn), arc 2 (same), exit_theta]``."""
         return self.geometry.path_params()
 
     @property
@@ -355,7 +411,7 @@ class TurnaroundPath:
         return -math.inf
 
     def point(self, u: Expr, q: Expr) -> tuple[Expr, Expr]:
-        pitch, theta_entry = q[0], q[1]
+        pitch, theta_entry, theta_exit = q[0], q[1], q[2 + 2 * _ARC_FIELDS]
         arc1, arc2 = q[2 : 2 + _ARC_FIELDS], q[2 + _ARC_FIELDS : 2 + 2 * _ARC_FIELDS]
         length1 = arc1[2] * ca.fabs(arc1[4])
         length = length1 + arc2[2] * ca.fabs(arc2[4])
@@ -364,9 +420,11 @@ class TurnaroundPath:
         # One spiral and one arc per handle: the pieces are chosen before the work is done.
         # The spirals' arc length is floored half way to the centre, not at the joint: a
         # floor active at the joint would halve the derivative there.
-        s_entry = _SPIRAL.arc_length(theta_entry, pitch)
-        beyond = ca.fmax(ca.if_else(inward, u, -u - length), -s_entry / 2)
-        theta = spiral_polar_angle(s_entry + beyond, pitch / (2 * math.pi))
+        s_joint = ca.if_else(
+            inward, _SPIRAL.arc_length(theta_entry, pitch), _SPIRAL.arc_length(theta_exit, pitch)
+        )
+        beyond = ca.fmax(ca.if_else(inward, u, -u - length), -s_joint / 2)
+        theta = spiral_polar_angle(s_joint + beyond, pitch / (2 * math.pi))
         x_spiral, y_spiral = _SPIRAL.point(theta, pitch)
         side = ca.if_else(inward, 1, -1)  # the out-spiral is the in-spiral reflected
         arc = [ca.if_else(first, arc1[i], arc2[i]) for i in range(_ARC_FIELDS)]

@@ -50,7 +50,7 @@ def shape_parameters(pitch: float, theta: ca.SX, ratio: float) -> ca.SX:
     turn = 2 * ca.atan(theta)
     start1 = ca.atan2(-ny, -nx)
     start2 = ca.atan2(jy - c2y, jx - c2x)
-    return ca.vertcat(pitch, theta, c1x, c1y, r1, start1, -turn, c2x, c2y, r2, start2, turn)
+    return ca.vertcat(pitch, theta, c1x, c1y, r1, start1, -turn, c2x, c2y, r2, start2, turn, theta)
 
 
 def s_curve_length(pitch: float, theta: ca.SX) -> ca.SX:

@@ -15,23 +15,38 @@ path parameter u is the arc length behind the entry point P = p(theta_E):
 u >= 0 on the in-spiral, -L <= u <= 0 on the arcs (arc 1 first), u <= -L on the
 out-spiral. The spiral arc length from the centre is
 s(theta) = (b/2)(theta sqrt(1 + theta^2) + asinh theta), inverted here by
-Newton's method run to convergence.
+Newton's method run to convergence: a handle at u >= 0 is at s = s(theta_E) + u on
+the in-spiral, one at u <= -L at s = s(theta_X) - u - L on the out-spiral.
 
 The S-curve, by a different route
 ---------------------------------
 Unlike ``formulation.turnaround`` (closed form), the radii come from the
-tangency equation solved numerically. The direction of motion at P is
-T = -p'(theta_E) / |p'|, and on the out-spiral at the exit X = -P it is
--p'(theta_E) / |p'| as well. Arc 1 turns clockwise, so its centre is
-C1 = P + r1 n1 with n1 the normal to the right of T; arc 2 turns
-counter-clockwise, C2 = X + r2 n2 with n2 the normal to the left of the exit
-direction. With r1 = k r2 the arcs touch externally when
+tangency equation solved numerically. The entry is P = p(theta_E) on the
+in-spiral, the exit X = -p(theta_X) on the out-spiral (theta_X = theta_E, so
+X = -P, unless another exit angle is given). Write p'(theta) =
+b sqrt(1 + theta^2) e(psi), psi = theta + atan(theta), e(a) = (cos a, sin a). The
+direction of motion at P is T_in = -p'(theta_E) / |p'|; on the out-spiral the
+point is -p(theta) with theta growing, so at X it is T_out = -p'(theta_X) / |p'|
+(= T_in in the symmetric case). Arc 1 turns clockwise, so its centre is
+C1 = P + r1 n1 with n1 = e(psi_E + pi/2) the normal to the right of T_in; arc 2
+turns counter-clockwise, C2 = X + r2 n2 with n2 = -e(psi_X + pi/2) the normal to
+the left of T_out. With r1 = k r2 and m = k n1 - n2 the arcs touch externally when
 
-    F(r2) = |C1 - C2| - (1 + k) r2 = 0.
+    F(r2) = |C1 - C2| - (1 + k) r2 = |P - X + r2 m| - (1 + k) r2 = 0.
 
-F(0) = |P - X| > 0 and F(r2) < 0 for large r2 (the chord has a positive
-component along n1), so ``brentq`` brackets the root. The turning angles are
-read off the points with ``atan2``, in the arcs' senses.
+F(0) = |P - X| > 0 (P = X would need equal radii b theta_E = b theta_X at
+opposite polar angles). F is convex, and non-increasing: the slope of
+|P - X + r2 m| is at most |m| <= 1 + k. If the directions differ
+(psi_X != psi_E mod 2 pi), |m| < 1 + k and F -> -inf. If they agree (as in
+the symmetric case), m = (1 + k) n1 and F -> (P - X).n1 = p(theta_E).n1 +
+p(theta_X).n1 = -b theta_E sin(atan theta_E) - b theta_X sin(atan theta_X) < 0,
+since p(theta).e(psi + pi/2) = -b theta sin(psi - theta) and psi - theta =
+atan theta (mod 2 pi). Either way F < 0 for large r2, and a convex, non-increasing
+F that is positive at 0 has exactly one root (it can only be constant at its
+negative limit): ``brentq`` brackets it, after the upper end is doubled until
+F < 0. The tangent point is J = C1 + r1 (C2 - C1) / |C2 - C1|; the turning angles
+are read off P, J and X with ``atan2``, in the arcs' senses, in (0, 2 pi): an arc
+may turn by more than pi (asymmetric curves with one end far out do).
 
 Nearest root behind a handle
 ----------------------------
@@ -40,7 +55,8 @@ u is an arc length, so f(w) = |p(w) - p(u)| is 1-Lipschitz in w, and f(w) <= w -
 [lo, lo + d - f(lo)): stepping lo forward by the gap d - f(lo) (sphere tracing)
 never passes the first root. The tracing stops once Newton's method is safe:
 with c = f'(lo) > 0 and |f''| <= K = 2/d + kappa_max (kappa_max the largest
-curvature of the path beyond the entry), f' >= c/2 on [lo, lo + c/(2K)], and if
+curvature of the path where handles go: the arcs and the spirals beyond the
+entry and the exit), f' >= c/2 on [lo, lo + c/(2K)], and if
 the gap is <= c^2 / (4K) the first root lies there, is the only one, and Newton's
 method from lo converges to it. This holds across the joints as well: the
 tangent is continuous there, only the curvature jumps.
@@ -66,6 +82,7 @@ from solvers.independent import reference as spiral
 __all__ = [
     "SCurve",
     "chain",
+    "chain_with_rates",
     "construct_s_curve",
     "finite_difference_speeds",
     "points",
@@ -85,12 +102,16 @@ class SCurve:
     """The in-spiral, the two arcs and the out-spiral, as numbers.
 
     Angles of an arc are polar angles seen from its centre; ``turn1 < 0``
-    (clockwise) and ``turn2 > 0``.
+    (clockwise) and ``turn2 > 0``. ``theta_entry``, ``theta_exit`` are the polar
+    angles of the entry p(theta_entry) and of the exit -p(theta_exit), ``s_entry``,
+    ``s_exit`` the spiral arc lengths from the centre there.
     """
 
     pitch: float
     theta_entry: float
     s_entry: float
+    theta_exit: float
+    s_exit: float
     entry: tuple[float, float]
     exit: tuple[float, float]
     tangent_point: tuple[float, float]
@@ -118,8 +139,8 @@ class SCurve:
 
     @property
     def max_curvature(self) -> float:
-        """Largest curvature of the path where handles go (theta >= theta_entry)."""
-        t = self.theta_entry
+        """Largest curvature of the path where handles go (theta >= theta_entry, theta_exit)."""
+        t = min(self.theta_entry, self.theta_exit)
         spiral = (2 + t * t) / (self.b * (1 + t * t) ** 1.5)  # decreasing in theta
         return max(1 / self.r1, 1 / self.r2, spiral)
 
@@ -156,8 +177,31 @@ def _spiral_angle(b: float, s: np.ndarray) -> np.ndarray:
     raise RuntimeError("spiral arc length inversion did not converge")
 
 
+def _polar_angle(name: str, value: object, b: float, radius: float) -> float:
+    """An entry or exit angle checked: finite, in (0, radius / b] (on or inside the disc)."""
+    allowed = f"{name} must be in (0, {radius / b}] rad (radius / b: inside the disc)"
+    theta = require_positive(name, value, "rad")
+    if b * theta > radius * (1 + 1e-12):
+        raise ValueError(f"{allowed}, got {value!r}")
+    return theta
+
+
+def _spiral_point(b: float, theta: float) -> np.ndarray:
+    return np.array([b * theta * math.cos(theta), b * theta * math.sin(theta)])
+
+
+def _motion_direction(b: float, theta: float) -> np.ndarray:
+    """-p'(theta) / |p'|: the motion at p(theta) on the in-spiral and at -p(theta) on the out."""
+    tx, ty = _spiral_tangent(b, theta)
+    return -np.array([tx, ty]) / math.hypot(tx, ty)
+
+
 def construct_s_curve(
-    pitch: float, radius: float, ratio: float, entry_theta: float | None = None
+    pitch: float,
+    radius: float,
+    ratio: float,
+    entry_theta: float | None = None,
+    exit_theta: float | None = None,
 ) -> SCurve:
     """Solve the tangency conditions of the S-curve numerically (module docstring).
 
@@ -166,22 +210,25 @@ def construct_s_curve(
     pitch, radius, ratio
         Spiral pitch (m), disc radius (m), r1 / r2; each finite and > 0.
     entry_theta
-        Polar angle of the entry on the in-spiral, in (0, radius / b];
-        default radius / b (the entry on the disc boundary).
+        Polar angle of the entry p(entry_theta) on the in-spiral, in
+        (0, radius / b]; default radius / b (the entry on the disc boundary).
+    exit_theta
+        Polar angle of the exit -p(exit_theta) on the out-spiral, in
+        (0, radius / b]; default ``entry_theta`` (the exit X = -P, the symmetric
+        curve of the contest).
     """
     pitch = require_positive("pitch", pitch)
     b = pitch / (2 * math.pi)
     radius = require_positive("radius", radius)
     k = require_positive("ratio", ratio)
-    theta = radius / b if entry_theta is None else require_positive("entry_theta", entry_theta)
-    if b * theta > radius * (1 + 1e-12):
-        raise ValueError(f"entry_theta must be in (0, {radius / b}] rad (inside the disc)")
-    r = b * theta
-    entry = np.array([r * math.cos(theta), r * math.sin(theta)])
-    exit_ = -entry
-    tx, ty = _spiral_tangent(b, theta)
-    move_in = -np.array([tx, ty]) / math.hypot(tx, ty)
-    move_out = -np.array([tx, ty]) / math.hypot(tx, ty)  # d(-p)/dtheta at the exit
+    theta = (
+        radius / b if entry_theta is None else _polar_angle("entry_theta", entry_theta, b, radius)
+    )
+    theta_x = theta if exit_theta is None else _polar_angle("exit_theta", exit_theta, b, radius)
+    entry = _spiral_point(b, theta)
+    exit_ = -_spiral_point(b, theta_x)
+    move_in = _motion_direction(b, theta)
+    move_out = _motion_direction(b, theta_x)  # d(-p)/dtheta at the exit
     n1 = np.array([move_in[1], -move_in[0]])  # right of the motion: clockwise arc
     n2 = np.array([-move_out[1], move_out[0]])  # left of the motion: counter-clockwise arc
 
@@ -206,6 +253,8 @@ def construct_s_curve(
         pitch=pitch,
         theta_entry=theta,
         s_entry=float(spiral.arc_length(pitch, theta)),
+        theta_exit=theta_x,
+        s_exit=float(spiral.arc_length(pitch, theta_x)),
         entry=(float(entry[0]), float(entry[1])),
         exit=(float(exit_[0]), float(exit_[1])),
         tangent_point=(float(joint[0]), float(joint[1])),
@@ -259,13 +308,13 @@ def _sample(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, ...]:
     if u.size and u.min() >= 0:
         return _spiral_sample(curve, curve.s_entry + u, 1.0)
     if u.size and u.max() < -curve.length:
-        return _spiral_sample(curve, curve.s_entry - u - curve.length, -1.0)
+        return _spiral_sample(curve, curve.s_exit - u - curve.length, -1.0)
     x, y, tx, ty = (np.empty(u.shape) for _ in range(4))
     inward, first, second, outward = _pieces(curve, u)
     for mask, sign, shift in ((inward, 1.0, False), (outward, -1.0, True)):
         if not mask.any():
             continue
-        s = curve.s_entry - u[mask] - curve.length if shift else curve.s_entry + u[mask]
+        s = curve.s_exit - u[mask] - curve.length if shift else curve.s_entry + u[mask]
         x[mask], y[mask], tx[mask], ty[mask] = _spiral_sample(curve, s, sign)
     for mask, which, centre, r, turn in (
         (first, 1, curve.centre1, curve.r1, curve.turn1),
@@ -356,6 +405,20 @@ def _chain_sampled(
         for part, values in zip(sample, front, strict=True):
             part[k + 1] = values
     return u, sample
+
+
+def chain_with_rates(
+    curve: SCurve, link_lengths: np.ndarray, times: np.ndarray, head_speed: float
+) -> tuple[np.ndarray, ...]:
+    """Path parameters u, points (x, y) and rates -du/dt of all handles, from one chain solve.
+
+    Each of shape (n_links + 1, n_times); a rate is > 0 while its handle moves the
+    head's way, and its absolute value is the handle's speed (rigid-bench rule).
+    The same numbers as :func:`chain`, :func:`points` and :func:`rigid_bench_speeds`
+    (with signs), without evaluating the path at the handles twice.
+    """
+    u, sample = _chain_sampled(curve, link_lengths, times, head_speed)
+    return u, sample[0], sample[1], _rigid_bench_rates(curve, u, head_speed, sample)
 
 
 def chain(

@@ -132,6 +132,7 @@ def turnaround_trajectory(
     head_speed: float = 1.0,
     dragon: Dragon = CONTEST_DRAGON,
     entry_theta: float | None = None,
+    exit_theta: float | None = None,
 ) -> Trajectory:
     """Every handle at every requested time while the dragon turns around.
 
@@ -154,6 +155,8 @@ def turnaround_trajectory(
     entry_theta
         Polar angle of the entry on the in-spiral (default: on the disc
         boundary), see :func:`formulation.turnaround.s_curve`.
+    exit_theta
+        Polar angle of the exit on the out-spiral (default: the entry's).
 
     Returns
     -------
@@ -169,8 +172,8 @@ def turnaround_trajectory(
     times = np.asarray(times, float).ravel()
     if times.size == 0 or not np.all(np.isfinite(times)):
         raise ValueError("times must be a non-empty array of finite numbers (s)")
-    geometry = s_curve(pitch, radius, ratio, entry_theta)
-    if geometry.entry_theta < MIN_ENTRY_THETA:
+    geometry = s_curve(pitch, radius, ratio, entry_theta, exit_theta)
+    if min(geometry.entry_theta, geometry.exit_theta) < MIN_ENTRY_THETA:
         raise ValueError(
             f"the entry's polar angle must be >= {MIN_ENTRY_THETA} rad (the range of the "
             f"spiral inversion), i.e. pitch <= {2 * math.pi * radius / MIN_ENTRY_THETA:.6f} m "
@@ -268,7 +271,11 @@ def _solver(dragon: Dragon, n_times: int) -> TurnaroundSolver:
 def reference_curve(geometry: TurnaroundGeometry) -> reference.SCurve:
     """The independent solver's own construction of the same S-curve."""
     return reference.construct_s_curve(
-        geometry.pitch, geometry.radius, geometry.ratio, geometry.entry_theta
+        geometry.pitch,
+        geometry.radius,
+        geometry.ratio,
+        geometry.entry_theta,
+        exit_theta=geometry.exit_theta,
     )
 
 
