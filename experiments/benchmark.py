@@ -119,6 +119,12 @@ CASES: list[tuple[str, Callable[[], object], float | None, float]] = [
         0.6,
     ),
     (
+        "design: bench-dragon design end to end (A, B, front, checks)",
+        _command("experiments.cli", "design", "--quiet", "--out"),
+        90.0,
+        0.2,
+    ),
+    (
         "study: 50-variant q2 study, 2 workers",
         _command(
             "experiments.cli",

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.progress import Progress
-from experiments.tasks import ALL, BY_NAME, TASKS, Task
+from experiments.tasks import ALL, BY_NAME, DESIGN, TASKS, Task
 from solvers.numerics.initial_guess import HeadScheduleError
 from solvers.scenario_files import load_scenario
 
@@ -113,7 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"bench-dragon {_version()}")
     commands = parser.add_subparsers(dest="task", required=True, metavar="TASK")
-    for task in (*TASKS, ALL):
+    for task in (*TASKS, ALL, DESIGN):
         sub = commands.add_parser(task.name, help=task.help, description=task.description)
         _add_field_options(sub, task)
         _add_common(sub)
@@ -256,8 +256,11 @@ def _run_task(args: argparse.Namespace, progress: Progress) -> None:
         return
     task = BY_NAME[args.task]
     scenario, settings = resolve(task, args)
+    module = importlib.import_module(task.module)
+    if hasattr(module, "check"):  # the task's own cross-field checks, before anything is written
+        module.check(scenario, settings)
     args.out.mkdir(exist_ok=True)
-    importlib.import_module(task.module).run(scenario, settings, args.out, progress)
+    module.run(scenario, settings, args.out, progress)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -209,6 +209,17 @@ def shortening_section(scenario: TurnaroundScenario) -> dict:
         "L = 2 b sqrt(1 + theta_E^2) arctan(theta_E) does not depend on the ratio; only the "
         "split of the turn between the arcs and the tangent point (on the chord, dividing it "
         "ratio : 1) move. A shorter S-curve needs an entry point further in.",
+        "what_each_length_rests_on": {
+            "length_formula_m": "entry and exit fixed on the disc's boundary (X = -P), the "
+            "contest's S-curve; every ratio gives it",
+            "shortest_collision_free": "the entry moved inwards with the ratio fixed, under the "
+            "arc-fit condition min(r1, r2) >= half the head's link, which is an assumption of the "
+            "model, not physics (docs chapter 6)",
+            "bench-dragon design": "design.json's 'shortest' (problem A): entry, exit and ratio "
+            "free, and only what physics demands: inside the disc, no two benches touching, the "
+            "chain regular with no handle above the limit over the whole passage. It is the "
+            "answer to 'can it be shortened?' once the arc-fit assumption is dropped.",
+        },
         "shorter_by_another_ratio": table.largest_deviation > LENGTH_TOL,
         "length_formula_m": table.formula,
         "length_by_ratio": table.rows,

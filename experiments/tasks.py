@@ -19,6 +19,7 @@ from formulation.dragon import Dragon
 from formulation.validation import field_spec
 from solvers.scenario import (
     CoilingScenario,
+    DesignSettings,
     PitchSearch,
     SpeedLimitSettings,
     TimeGrid,
@@ -186,5 +187,22 @@ ALL = Task(
     Dragon,
 )
 
-BY_NAME: dict[str, Task] = {task.name: task for task in (*TASKS, ALL)}
+DESIGN = Task(
+    "design",
+    "experiments.design",
+    "Designing the turnaround",
+    "the shortest and the fastest admissible S-curves, entry, exit and ratio free",
+    "Designs the turnaround: the S-curve's entry angle, exit angle and arc ratio are the "
+    "decision variables of an NLP whose peak speed ratio over the whole passage is handled "
+    "by local reduction in an exchange loop. Problem B maximises the largest admissible head "
+    "speed (limit / rho*); problem A finds the shortest S-curve with no handle above --limit "
+    "at the head speed. Each optimum and the contest's curve are checked by the independent "
+    "numpy tools (peak search, sampled exact gaps, the exact certificate). Writes design.json "
+    "and design_curves.png.",
+    TurnaroundScenario,
+    DesignSettings,
+    unused=("ratio",),
+)
+
+BY_NAME: dict[str, Task] = {task.name: task for task in (*TASKS, ALL, DESIGN)}
 """Sub-command -> its task."""

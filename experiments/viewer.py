@@ -148,8 +148,21 @@ def viewer_data(which: str, scenario: Any = None) -> dict:
 
         scenario = scenario if scenario is not None else CoilingScenario()
         frames, extra = _coiling_frames(scenario, which)
+    return _data(which, scenario.dragon, frames, extra)
+
+
+def design_viewer_html(scenario: Any, geometry: Any, title: str) -> str:
+    """The viewer of ``scenario``'s dragon on another S-curve (a designed one), as HTML.
+
+    The motion is the turnaround NLP's on ``geometry``, checked against the
+    independent solver as in Task 4, -100 .. 100 s around the entry.
+    """
+    frames, extra = _turnaround_frames(scenario, geometry, title)
+    return render_html(_data("q4", scenario.dragon, frames, extra))
+
+
+def _data(which: str, dragon: Any, frames: tuple, extra: dict) -> dict:
     times, x, y, speed, checks = frames
-    dragon = scenario.dragon
     return {
         "which": which,
         "title": extra["title"],
@@ -253,15 +266,22 @@ def _polar_angle(x: np.ndarray, y: np.ndarray, pitch: float) -> np.ndarray:
     return 2.0 * math.pi * np.hypot(x, y) / pitch
 
 
-def _turnaround_frames(scenario: Any) -> tuple[tuple, dict]:
-    """Frames of the turnaround, the S-curve, the spirals and the disc."""
+def _turnaround_frames(
+    scenario: Any, geometry: Any = None, title: str = "Task 4: turning around on the S-curve"
+) -> tuple[tuple, dict]:
+    """Frames of the turnaround, the S-curve, the spirals and the disc.
+
+    ``geometry`` is another S-curve for the scenario's dragon (a designed one),
+    default the scenario's own.
+    """
     from formulation.turnaround import TurnaroundPath
     from solvers.numerics.path_eval import PathEvaluator
+    from solvers.scenario import _turnaround_motion
 
     earliest, latest = scenario.supported_times()
     times = np.arange(max(-100.0, math.ceil(earliest)), min(100.0, math.floor(latest)) + 1.0)
-    motion = scenario.motion(times)
-    geometry = scenario.geometry
+    geometry = scenario.geometry if geometry is None else geometry
+    motion, _, checks = _turnaround_motion(scenario, geometry, times, True)
     path = TurnaroundPath(geometry)
     evaluator = PathEvaluator(path, path.params)
     _, joint, end = geometry.joints
@@ -281,7 +301,7 @@ def _turnaround_frames(scenario: Any) -> tuple[tuple, dict]:
         )
     ]
     extra = {
-        "title": "Task 4: turning around on the S-curve",
+        "title": title,
         "subtitle": (
             f"in-spiral pitch {geometry.pitch:g} m, disc radius {geometry.radius:g} m, "
             f"arcs {geometry.arc1.radius:.4f} m and {geometry.arc2.radius:.4f} m, "
@@ -294,7 +314,7 @@ def _turnaround_frames(scenario: Any) -> tuple[tuple, dict]:
         "markers": markers,
         "disc": {"radius": float(geometry.radius)},
     }
-    return (times, motion.x, motion.y, motion.speed, dict(motion.checks)), extra
+    return (times, motion.x, motion.y, motion.speed, checks), extra
 
 
 def render_html(data: dict) -> str:

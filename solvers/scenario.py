@@ -409,12 +409,13 @@ def _turnaround_motion(
     times = np.atleast_1d(np.asarray(times, float))
     found = turnaround_trajectory(
         times,
-        scenario.pitch,
-        scenario.radius,
-        scenario.ratio,
+        geometry.pitch,
+        geometry.radius,
+        geometry.ratio,
         scenario.head_speed,
         scenario.dragon,
         entry_theta=geometry.entry_theta,
+        exit_theta=geometry.exit_theta,
     )
     if not verify:
         return found, False, {}
@@ -522,6 +523,28 @@ class SpeedLimitSettings:
 
     limit: float = field(
         default=2.0, metadata=spec("largest allowed speed of any handle", "m/s", 0.0, 100.0)
+    )
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+@dataclass(frozen=True)
+class DesignSettings:
+    """What the turnaround design asks: the speed limit, and how many points of the front."""
+
+    limit: float = field(
+        default=2.0, metadata=spec("largest allowed speed of any handle", "m/s", 0.0, 100.0)
+    )
+    pareto_points: int = field(
+        default=2,
+        metadata=spec(
+            "points of the length / speed front besides A and B",
+            low=0,
+            high=50,
+            low_open=False,
+            kind=int,
+        ),
     )
 
     def __post_init__(self) -> None:

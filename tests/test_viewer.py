@@ -400,3 +400,29 @@ def test_contest_q4_draws_the_s_curve(contest_pages, browser_tmp):
     image = screenshot(contest_pages["q4"], "t=-100", browser_tmp, "q4-start")
     assert pixels_near(image, orange, tol=30) > 150
     assert distinct_colours(image) > 200
+
+
+@needs_browser
+def test_design_viewer_shows_the_dragon_on_a_designed_curve(tmp_path):
+    """The viewer of ``bench-dragon design``: a curve whose exit is not -P.
+
+    The head is at u = -t (arc length past the entry at 1 m/s): the independent
+    solver's own construction of that curve places it, with no chain solved.
+    """
+    from experiments.viewer import design_viewer_html
+    from formulation.turnaround import s_curve
+    from solvers.independent import turnaround_reference
+
+    scenario = SMALL["q4"]
+    geometry = s_curve(scenario.pitch, scenario.radius, 1.2, 16.0, 16.6)
+    page = tmp_path / "design_viewer.html"
+    page.write_text(design_viewer_html(scenario, geometry, "a designed curve"), encoding="utf-8")
+    curve = turnaround_reference.construct_s_curve(
+        scenario.pitch, scenario.radius, 1.2, 16.0, exit_theta=16.6
+    )
+    for fragment in ("t=5", "t=12"):
+        dom = dump_dom(page, fragment, tmp_path)
+        assert_clean(dom)
+        t, x, y, _ = head_shown(dom)
+        ex, ey = turnaround_reference.points(curve, np.array([-scenario.head_speed * t]))
+        assert abs(x - ex[0]) <= SHOWN and abs(y - ey[0]) <= SHOWN, (fragment, x, y)

@@ -95,6 +95,7 @@ class Solution:
     iterations: int
     residual: float
     seconds: float
+    lam_x: np.ndarray | None = None
 
 
 class IpoptProblem:
@@ -155,4 +156,5 @@ class IpoptProblem:
             iterations=int(stats["iter_count"]),
             residual=residual,
             seconds=float(stats.get("t_wall_total", np.nan)),
+            lam_x=np.asarray(out["lam_x"], float).ravel(),
         )

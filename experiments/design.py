@@ -1,0 +1,252 @@
+"""``bench-dragon design``: the shortest (A) and the fastest (B) admissible S-curves.
+
+Runs the design NLP's exchange loop (``solvers.tasks.turnaround_design``) for
+problem B (maximise the largest admissible head speed v* = limit / rho*) and
+problem A (the shortest S-curve with no handle above the limit at the
+scenario's head speed), checks each optimum and the contest's curve with the
+independent numpy tools (``solvers.independent.design_check``: the whole
+passage's peak speed ratio, sampled exact gaps and the exact certificate), and
+writes ``design.json`` and ``design_curves.png``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from experiments.atomic import atomic_write_json, atomic_write_text
+from experiments.figures import save_figure
+from experiments.progress import Progress
+from experiments.tasks import BY_NAME
+from experiments.viewer import design_viewer_html
+from formulation.turnaround import TurnaroundGeometry
+from solvers.independent.design_check import check_design
+from solvers.scenario import DesignSettings, TurnaroundScenario
+from solvers.tasks.turnaround_design import (
+    DesignError,
+    DesignOptimum,
+    optimise_design,
+    pareto_front,
+)
+
+AGREEMENT_TOL = 1e-9
+"""The NLP's rho* and the independent peak search's must agree to this (relative)."""
+
+
+def run(
+    scenario: TurnaroundScenario,
+    settings: DesignSettings,
+    out: Path,
+    progress: Progress | None = None,
+) -> dict:
+    """Solve problems B and A, check them independently, write design.json and the figure.
+
+    Raises
+    ------
+    ValueError
+        If the limit is not above the head's speed (the head itself moves at
+        the head speed, so no design can keep every handle below it).
+    """
+    check(scenario, settings)
+    progress = progress or Progress("design", stream=None)
+    out = Path(out)
+    limit_ratio = settings.limit / scenario.head_speed
+    common = {"pitch": scenario.pitch, "radius": scenario.radius, "dragon": scenario.dragon}
+    theta_max = scenario.radius / (scenario.pitch / (2 * math.pi))
+    with progress.step("the contest's curve, checked independently"):
+        contest = _evidence(scenario, (theta_max, theta_max, scenario.ratio), limit_ratio)
+    with progress.step("problem B: the fastest admissible S-curve (exchange loop)"):
+        fastest = optimise_design("fastest", limit_ratio=limit_ratio, **common)
+    with progress.step(
+        f"problems C and A: the front, {settings.pareto_points} bounds, then A (exchange loops)"
+    ):
+        front = pareto_front(
+            limit_ratio=limit_ratio, fastest=fastest, points=settings.pareto_points, **common
+        )
+    shortest = front[-1]
+    if isinstance(shortest, DesignError):
+        raise shortest
+    results = {}
+    for name, found in (("fastest", fastest), ("shortest", shortest)):
+        with progress.step(f"checking {name}: peak search, gaps, certificate over the passage"):
+            results[name] = _section(found, scenario, settings, limit_ratio)
+    with progress.step("checking the front's points: peak search and sampled gaps"):
+        points = [_front_point(item, scenario, settings, limit_ratio) for item in front[:-1]]
+    summary = {
+        "task": "design",
+        "scenario": BY_NAME["design"].section(scenario, settings),
+        "limit_ratio": limit_ratio,
+        "contest": contest,
+        "fastest": results["fastest"],
+        "shortest": results["shortest"],
+        "pareto_front": [
+            _front_entry(results["fastest"], "B"),
+            *points,
+            _front_entry(results["shortest"], "A"),
+        ],
+        "lengths_m": {
+            "contest (entry and exit on the disc boundary)": contest["length_m"],
+            "shortest admissible (A)": results["shortest"]["length_m"],
+        },
+    }
+    with progress.step("drawing design_curves.png"):
+        save_figure(
+            curves_figure(
+                scenario.radius,
+                {
+                    "contest": _geometry(scenario, theta_max, theta_max, scenario.ratio),
+                    "A: shortest": shortest.geometry,
+                    "B: fastest": fastest.geometry,
+                },
+            ),
+            out / "design_curves.png",
+        )
+    with progress.step("the dragon on B: design_viewer.html (motion checked independently)"):
+        html = design_viewer_html(
+            scenario, fastest.geometry, "Design B: the fastest admissible S-curve"
+        )
+        atomic_write_text(out / "design_viewer.html", html)
+    with progress.step("drawing design_pareto.png"):
+        save_figure(pareto_figure(summary), out / "design_pareto.png")
+    summary["seconds"] = dict(progress.seconds)
+    atomic_write_json(out / "design.json", summary)
+    return summary
+
+
+def check(scenario: TurnaroundScenario, settings: DesignSettings) -> None:
+    """Refuse a limit at or below the head speed, naming it (the head itself moves that fast).
+
+    Raises
+    ------
+    ValueError
+        If ``settings.limit <= scenario.head_speed``.
+    """
+    if settings.limit <= scenario.head_speed:
+        raise ValueError(
+            f"limit must be > the head speed {scenario.head_speed} m/s (the head's own speed: "
+            f"no design keeps every handle below it), got {settings.limit} m/s"
+        )
+
+
+def _geometry(scenario, theta_e, theta_x, ratio) -> TurnaroundGeometry:
+    from formulation.turnaround import s_curve
+
+    return s_curve(scenario.pitch, scenario.radius, ratio, theta_e, theta_x)
+
+
+def _evidence(scenario: TurnaroundScenario, design, limit_ratio: float) -> dict:
+    check = check_design(
+        scenario.pitch,
+        scenario.radius,
+        *design,
+        scenario.dragon,
+        limit_ratio=limit_ratio,
+        certify_contacts=True,
+    )
+    found = check.as_dict()
+    found["length_m"] = check.length
+    found["max_head_speed_m_per_s"] = (
+        None if check.peak_ratio is None else limit_ratio * scenario.head_speed / check.peak_ratio
+    )
+    return found
+
+
+def _section(found: DesignOptimum, scenario, settings, limit_ratio: float) -> dict:
+    design = tuple(found.design.values())
+    evidence = _evidence(scenario, design, limit_ratio)
+    independent = evidence.get("peak_ratio")
+    agreement = None if independent is None else abs(independent - found.peak_ratio)
+    if agreement is None or agreement > AGREEMENT_TOL * found.peak_ratio:
+        raise RuntimeError(
+            f"the {found.problem} design's rho* {found.peak_ratio!r} (NLP) and the independent "
+            f"peak search's {independent!r} disagree by more than {AGREEMENT_TOL:g} (relative)"
+        )
+    return {
+        "design": found.design,
+        "length_m": found.length,
+        "peak_speed_ratio": found.peak_ratio,
+        "max_head_speed_m_per_s": settings.limit / found.peak_ratio,
+        "converged": found.converged,
+        "peaks": found.peaks,
+        "active_constraints": found.active,
+        "geometry": found.geometry.as_dict(),
+        "exchange_rounds": found.exchanges,
+        "independent": evidence,
+        "independent_minus_nlp_peak_ratio": agreement,
+        "seconds": found.seconds,
+    }
+
+
+def _front_entry(section: dict, label: str) -> dict:
+    return {
+        "label": label,
+        "bound_rho_bar": section["peak_speed_ratio"],
+        "length_m": section["length_m"],
+        "peak_speed_ratio": section["peak_speed_ratio"],
+        "max_head_speed_m_per_s": section["max_head_speed_m_per_s"],
+        "converged": section["converged"],
+        "design": section["design"],
+    }
+
+
+def _front_point(item, scenario, settings, limit_ratio: float) -> dict:
+    """One bound of the front: its optimum, checked by the independent peak search."""
+    if isinstance(item, DesignError):
+        return {"label": "", "failed": str(item)}
+    check = check_design(
+        scenario.pitch, scenario.radius, *item.design.values(), scenario.dragon,
+        limit_ratio=limit_ratio,
+    )  # fmt: skip
+    return {
+        "label": "",
+        "length_m": item.length,
+        "peak_speed_ratio": item.peak_ratio,
+        "max_head_speed_m_per_s": settings.limit / item.peak_ratio,
+        "converged": item.converged,
+        "design": item.design,
+        "independent_peak_ratio": check.peak_ratio,
+        "independent_sampled_min_gap_m": check.min_gap,
+    }
+
+
+def pareto_figure(summary: dict) -> plt.Figure:
+    """Length against the largest admissible head speed: the front, A, B and the contest."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    front = [p for p in summary["pareto_front"] if "length_m" in p]
+    speeds = [p["max_head_speed_m_per_s"] for p in front]
+    ax.plot(speeds, [p["length_m"] for p in front], "o-", color="tab:blue", label="front")
+    for p in front:
+        if p["label"]:
+            ax.annotate(p["label"], (p["max_head_speed_m_per_s"], p["length_m"]),
+                        textcoords="offset points", xytext=(6, 4))  # fmt: skip
+    contest = summary["contest"]
+    ax.plot(contest["max_head_speed_m_per_s"], contest["length_m"], "s", color="0.2",
+            label="contest curve")  # fmt: skip
+    ax.set_xlabel("largest admissible head speed v* (m/s)")
+    ax.set_ylabel("S-curve length L (m)")
+    ax.set_title("The trade-off: shorter S-curves need a slower head")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return fig
+
+
+def curves_figure(radius: float, curves: dict[str, TurnaroundGeometry]) -> plt.Figure:
+    """The S-curves drawn together in the disc, each with its entry and exit."""
+    fig, ax = plt.subplots(figsize=(6.4, 6.4))
+    phi = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(radius * np.cos(phi), radius * np.sin(phi), color="0.6", lw=1, label="disc")
+    for (name, g), colour in zip(curves.items(), ("0.2", "tab:orange", "tab:blue"), strict=False):
+        points = [g.arc1.point(f) for f in np.linspace(0, 1, 200)]
+        points += [g.arc2.point(f) for f in np.linspace(0, 1, 200)]
+        x, y = np.array(points).T
+        ax.plot(x, y, color=colour, lw=2, label=f"{name}: L = {g.length:.4f} m, k = {g.ratio:.4g}")
+        ax.plot(*zip(g.entry, g.exit, strict=True), "o", color=colour, ms=4)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("The contest's S-curve and the designed ones (dots: entry and exit)")
+    ax.legend(loc="lower left", fontsize=8)
+    return fig

@@ -1,0 +1,542 @@
+"""Designing the turnaround: the exchange loop around the design NLP (problems A, B and C).
+
+The design NLP (:mod:`formulation.turnaround_design`) carries one copy of the
+chain per active peak of the speed ratio and per near pair of benches. Which
+peaks are active is not known in advance, and it changes as the design moves:
+another handle or another moment can take over. The loop
+
+1. scans the passage of the current design with the handle-by-handle numpy
+   solver (``solvers.independent.turnaround_reference``): every handle's
+   speed ratio on a grid of moments;
+2. takes the handles whose largest ratio is within a band of the largest, and
+   zooms each one's peak; a peak where a handle sits on a joint of the path is
+   a kink (:class:`PeakMoment` with a crossing), any other a smooth maximum;
+3. solves the design NLP with every peak seen so far;
+4. stops when the scan of the new design finds no peak above the NLP's bound
+   z (to :data:`EXCHANGE_TOL`); otherwise adds the new peaks and repeats.
+
+The scan only proposes moments; the NLP's answer is its own chain model's. The
+answer is then checked at the optimum by ``solvers.independent.design_check``
+(the certificate and the independent peak search), which shares no code with
+either.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from formulation.dragon import CONTEST_DRAGON, Dragon
+from formulation.turnaround import TurnaroundGeometry, s_curve
+from formulation.turnaround_design import (
+    DESIGN_NAMES,
+    JOINTS,
+    DesignNLP,
+    PeakMoment,
+    prefix_dragon,
+    turnaround_design_nlp,
+)
+from solvers.independent import turnaround_reference as reference
+from solvers.independent.design_check import _find_jump as find_jump
+from solvers.independent.speed_peak import peak_search
+from solvers.numerics.ipopt import IpoptProblem, IpoptSettings, SolveError
+from solvers.tasks.turnaround import reference_curve
+
+EXCHANGE_TOL = 1e-9
+"""Relative amount by which the scan's peak may exceed the NLP's bound at convergence."""
+BOUND_MARGIN = 1e-9
+"""The NLP meets rho* <= rho_bar (1 - BOUND_MARGIN): Ipopt's constraint tolerance cannot
+then carry the answer over the limit itself."""
+CANDIDATE_BAND = 0.02
+"""Handles whose largest sampled ratio is within this fraction of the largest are candidates."""
+MAX_CANDIDATES = 6
+"""At most this many new peaks enter per exchange."""
+MAX_EXCHANGES = 60
+"""Exchange rounds before the loop gives up (raises)."""
+SCOUT_BENCHES = 30
+"""The exchange rounds scan the first this many benches (and every tracked handle); the
+whole dragon is scanned before the loop may stop, and adds what the scout missed."""
+SCAN_STEP = 0.05
+"""Grid step (s at 1 m/s) of the scan of the passage."""
+TIE_MOMENT = 1e-6
+"""Peaks of two handles within this (s) and :data:`TIE_RATIO` (relative) are one peak."""
+TIE_RATIO = 1e-9
+SPIKE_FACTOR, SPIKE_SLACK = 2.0, 1.0
+"""A scan interval whose secant speed exceeds SPIKE_FACTOR times the larger end speed plus
+SPIKE_SLACK (m/s) is a suspected spike of the ratio (or a jump of the chain): zoomed."""
+KINK_TOL = 1e-7
+"""A handle this close (m) to a joint at a zoomed peak makes it a kink."""
+DESIGN_STEP = np.array([1.0, 1.0, 0.5])
+"""Largest change of (theta_E, theta_X, k) in one exchange round (a trust region)."""
+ACCEPT_SLACK = 1e-3
+"""A step is accepted while the scanned rho* exceeds the bound (A) or the base's (B) by less
+than this fraction; beyond, the loop returns to the base with the new peaks tracked."""
+MIN_SCALE = 1e-3
+"""The loop gives up when the trust region has shrunk below this fraction of DESIGN_STEP."""
+MOMENT_WINDOW = 0.5
+"""A peak's moment stays within this (s) of where the scan found it: on its own hill of
+the ratio, not at a stationary minimum elsewhere."""
+MULTIPLIER_TOL = 1e-8
+"""A constraint with a multiplier above this is reported as active."""
+
+
+class DesignError(RuntimeError):
+    """The design problem has no admissible point, or its loop did not converge."""
+
+
+@dataclass(frozen=True)
+class DesignOptimum:
+    """An optimal design and how it was found.
+
+    Attributes
+    ----------
+    problem
+        ``"shortest"`` or ``"fastest"``.
+    design
+        theta_E, theta_X (rad) and k, by name.
+    geometry
+        The S-curve of the design.
+    length
+        L (m).
+    peak_ratio
+        rho*: the NLP's bound z (the largest ratio over its active peaks).
+    peaks
+        Every active peak: handle, moment (s at 1 m/s), kind, ratio, multiplier.
+    active
+        Active constraints other than the peaks (name, multiplier).
+    exchanges
+        Rounds of the exchange loop, with the scan's peak at each design.
+    seconds
+        Wall time.
+    converged
+        Always True: a loop that stalls raises :class:`DesignError` instead.
+    """
+
+    problem: str
+    design: dict
+    geometry: TurnaroundGeometry
+    length: float
+    peak_ratio: float
+    peaks: list[dict]
+    active: list[dict]
+    exchanges: list[dict]
+    seconds: float = 0.0
+    converged: bool = True
+    extra: dict = field(default_factory=dict)
+
+    def max_head_speed(self, limit: float) -> float:
+        """v* = limit / rho* (m/s)."""
+        return limit / self.peak_ratio
+
+
+def design_curve(pitch: float, radius: float, design: np.ndarray) -> TurnaroundGeometry:
+    """The S-curve of d = (theta_E, theta_X, k)."""
+    theta_e, theta_x, ratio = (float(v) for v in design)
+    return s_curve(pitch, radius, ratio, theta_e, theta_x)
+
+
+def _passage(geometry: TurnaroundGeometry, dragon: Dragon) -> tuple[float, float]:
+    return 0.0, geometry.length + dragon.total_link_length + 1.0
+
+
+@dataclass(frozen=True)
+class _Scan:
+    curve: reference.SCurve
+    times: np.ndarray
+    ratios: np.ndarray  # handles x times
+    spikes: tuple[tuple[int, float], ...]  # (handle, moment) where u moves too fast between samples
+
+
+def _scan(geometry: TurnaroundGeometry, dragon: Dragon, step: float) -> _Scan:
+    """The ratios on the grid; :class:`_IrregularError` if the chain jumps between samples.
+
+    A jump of a handle's nearest root between two samples (found by bisection
+    in ``solvers.independent.design_check``) is a fold of the chain: the design
+    is irregular even though every sample looks finite.
+    """
+    curve = reference_curve(geometry)
+    times = np.arange(*_passage(geometry, dragon), step)
+    try:
+        u = reference.chain(curve, dragon.link_lengths, times, 1.0)
+    except RuntimeError as error:
+        raise _IrregularError(str(error), ()) from error
+    ratios = reference.rigid_bench_speeds(curve, u, 1.0)
+    spikes = _spikes(times, u, ratios)
+    try:
+        jump = find_jump(curve, dragon.link_lengths, times, u, ratios)
+    except RuntimeError as error:
+        raise _IrregularError(str(error), spikes) from error
+    if jump is not None:
+        raise _IrregularError(
+            f"handle {jump.handle} jumps by {jump.size:.3g} m near t = {jump.time:.9g} s",
+            ((jump.handle, jump.time), *spikes),
+        )
+    return _Scan(curve, times, ratios, spikes)
+
+
+def _spikes(times: np.ndarray, u: np.ndarray, ratios: np.ndarray) -> tuple:
+    """Sample intervals where a handle's secant speed far exceeds its speeds at both ends.
+
+    Near a configuration where a bench is perpendicular to its rear handle's
+    path the ratio has a spike narrower than the scan's step; the secant of u
+    still sees it. Each handle's earliest such interval is returned.
+    """
+    secant = np.abs(np.diff(u, axis=1)) / np.diff(times)
+    ends = np.maximum(ratios[:, 1:], ratios[:, :-1])
+    handle, interval = np.nonzero(secant > SPIKE_FACTOR * ends + SPIKE_SLACK)
+    first: dict[int, float] = {}
+    for k, j in zip(handle.tolist(), interval.tolist(), strict=True):
+        if k and k not in first:
+            first[k] = 0.5 * float(times[j] + times[j + 1])
+    return tuple(sorted(first.items()))[:MAX_CANDIDATES]
+
+
+def _zoom(
+    scan: _Scan, dragon: Dragon, handle: int, step: float, near: float | None = None
+) -> tuple[float, float]:
+    """(moment, ratio) of handle ``handle``'s largest ratio, zoomed by the numpy solver.
+
+    Around its largest sample, or (``near``) around a given moment, with a finer
+    first grid there (a spike is narrower than the scan's step).
+    """
+    links = dragon.link_lengths[: max(handle, 1)]
+    if near is None:
+        t0, fine = float(scan.times[int(np.argmax(scan.ratios[handle]))]), step / 10
+    else:
+        t0, fine = near, step / 1000
+    window = (max(t0 - 2 * step, 0.0), t0 + 2 * step)
+    found = peak_search(scan.curve, links, window, fine, handles=[handle])
+    return found.time, found.ratio
+
+
+def _kind(curve: reference.SCurve, dragon: Dragon, handle: int, moment: float) -> PeakMoment:
+    links = dragon.link_lengths[: max(handle, 1)]
+    u = reference.chain(curve, links, np.array([moment]), 1.0)[: handle + 1, 0]
+    joints = (0.0, -curve.length1, -curve.length)
+    for i, value in enumerate(u):
+        for name, joint in zip(JOINTS, joints, strict=True):
+            if abs(value - joint) <= KINK_TOL:
+                return PeakMoment(handle, (i, name))
+    return PeakMoment(handle)
+
+
+def _candidates(
+    scan: _Scan,
+    dragon: Dragon,
+    step: float,
+    keep: frozenset[int] = frozenset(),
+    spikes: tuple[tuple[int, float], ...] = (),
+) -> list[tuple[PeakMoment, float, float]]:
+    """The peaks to track: the handles near the top of the scan, those in ``keep``, and
+    the spikes (handle, moment) seen here or at a rejected design."""
+    best = scan.ratios.max(axis=1)
+    order = np.argsort(best)[::-1]
+    chosen = [int(k) for k in order if best[k] >= best[order[0]] * (1 - CANDIDATE_BAND)]
+    chosen = list(dict.fromkeys(chosen[:MAX_CANDIDATES] + sorted(keep)))
+    wanted = [(k, None) for k in sorted(chosen) if k] + [
+        (k, t) for k, t in (*spikes, *scan.spikes) if k < dragon.n_handles
+    ]
+    found = []
+    for k, near in wanted:
+        moment, ratio = _zoom(scan, dragon, k, step, near)
+        if near is not None and abs(moment - near) > 1.9 * step:
+            continue  # the suspect was a steep flank, not a hill of its own
+        if any(_tied(moment, ratio, other, value) for _, other, value in found):
+            continue  # the same peak as a handle ahead's: a bench with both ends on one arc
+        found.append((_kind(scan.curve, dragon, k, moment), moment, ratio))
+    return found
+
+
+class _IrregularError(RuntimeError):
+    """A design's chain has no transversal root somewhere; ``spikes`` are where it was seen."""
+
+    def __init__(self, message: str, spikes: tuple[tuple[int, float], ...]) -> None:
+        super().__init__(message)
+        self.spikes = spikes
+
+
+def _look(geometry, dragon, step, keep, spikes) -> list[tuple[PeakMoment, float, float]]:
+    """Scan and zoom a design; :class:`_IrregularError` if the numpy chain fails anywhere."""
+    scan = _scan(geometry, dragon, step)
+    try:
+        return _candidates(scan, dragon, step, keep, spikes)
+    except RuntimeError as error:
+        raise _IrregularError(str(error), scan.spikes) from error
+
+
+def _tied(moment: float, ratio: float, other: float, value: float) -> bool:
+    """Whether two handles' peaks are one: the same moment and ratio.
+
+    A bench whose two handles are on one circular arc moves them at equal
+    speeds (its chord makes equal angles with both tangents), so the handle
+    behind repeats the peak of the one ahead exactly; as a second constraint it
+    would only duplicate the first (and break the NLP's constraint
+    qualification). If the two separate when the design moves, the scan finds
+    the one behind again.
+    """
+    return abs(moment - other) <= TIE_MOMENT and abs(ratio - value) <= TIE_RATIO * value
+
+
+def _guess(model: DesignNLP, geometry: TurnaroundGeometry, design, z, moments, dragon, nears):
+    """x0 from the numpy solver's chain at each block's moment (rates by the rigid-bench rule)."""
+    curve = reference_curve(geometry)
+    x0 = np.zeros(model.n_x)
+    x0[:3], x0[3] = design, z
+    h = 1e-5
+    for block, moment in zip(model.blocks, [*moments, *(n.time for n in nears)], strict=True):
+        links = dragon.link_lengths[: block.n_handles - 1]
+        times = np.array([moment, moment - h, moment + h])
+        u = reference.chain(curve, links, times, 1.0)
+        s, n = block.start, block.n_handles
+        x0[s : s + n] = u[:, 0]
+        if block.kind == "near":
+            x0[s + n] = 0.0
+            continue
+        rates = -reference.rigid_bench_speeds(curve, u, 1.0)
+        x0[s + n : s + 2 * n] = rates[:, 0]
+        if block.smooth:
+            x0[s + 2 * n : s + 3 * n] = (rates[:, 2] - rates[:, 1]) / (2 * h)
+        x0[s + block.size() - 1] = moment
+    return x0
+
+
+def optimise_design(
+    problem: str,
+    pitch: float = 1.7,
+    radius: float = 4.5,
+    dragon: Dragon = CONTEST_DRAGON,
+    limit_ratio: float = 2.0,
+    start: tuple[float, float, float] | None = None,
+    ratio_bounds: tuple[float, float] = (0.1, 10.0),
+    step: float = SCAN_STEP,
+    progress: Callable[[str], None] | None = None,
+) -> DesignOptimum:
+    """Solve problem A (``"shortest"``) or B (``"fastest"``) by the exchange loop.
+
+    Parameters
+    ----------
+    limit_ratio
+        rho_bar = limit / head speed: the largest speed ratio allowed (A only).
+    start
+        Initial design (theta_E, theta_X, k); default the symmetric curve on
+        the disc's boundary with k = 1.
+    """
+    if problem not in ("shortest", "fastest"):
+        raise ValueError(f"problem must be 'shortest' or 'fastest', got {problem!r}")
+    started = time.perf_counter()
+    theta_max = radius / (pitch / (2 * math.pi))
+    design = np.array(start if start is not None else (theta_max, theta_max, 1.0), float)
+    objective = "length" if problem == "shortest" else "peak"
+    peaks: dict[PeakMoment, float] = {}
+    exchanges: list[dict] = []
+    base, scale = None, 1.0  # the last design whose scan succeeded, and the trust region's size
+    model = solution = None
+    z, pinned = None, True
+    active: frozenset[int] = frozenset()
+    base_top = math.inf
+    solved = (None, None)  # the last successful solve: its model and solution
+    seen: tuple[tuple[int, float], ...] = ()  # spikes (handle, moment) met so far
+    for _ in range(MAX_EXCHANGES):
+        geometry = design_curve(pitch, radius, design)
+        scout = prefix_dragon(dragon, max(SCOUT_BENCHES, *active, *(k for k, _ in seen), 0) + 1)
+        try:
+            found = _look(geometry, scout, step, active, seen)
+            if z is not None and max(r for _, _, r in found) <= z * (1 + EXCHANGE_TOL) + 1e-12:
+                # The scout saw nothing new: the whole dragon must agree before we stop.
+                found = _look(geometry, dragon, step, active, seen)
+        except _IrregularError as error:  # the chain has no transversal root somewhere
+            exchanges.append({"design": _named(design), "irregular": str(error)})
+            if base is None:
+                raise DesignError(
+                    f"the {problem} design's start {_named(design)} is irregular: {error}"
+                ) from error
+            design, scale, pinned = base, scale / 4, True
+            if progress:
+                progress(f"{problem}: irregular design ({error}); trust region {scale:g}")
+        else:
+            top = max(ratio for _, _, ratio in found)
+            exchanges.append(
+                {"design": _named(design), "scan_peak_ratio": top, "nlp_peak_ratio": z}
+            )
+            if progress:
+                progress(f"{problem}: design {np.round(design, 6).tolist()}, rho* {top:.9f}")
+            if z is not None and top <= z * (1 + EXCHANGE_TOL) + 1e-12 and not pinned:
+                return _optimum(problem, *solved, geometry, exchanges, started)
+            learned = frozenset(peak.handle for peak, _, _ in found)
+            if base is not None and _worse(problem, top, base_top, limit_ratio):
+                # New peaks rose above what the NLP saw: back to the base, with them tracked.
+                active, design, scale, pinned = active | learned, base, scale / 4, True
+                geometry = design_curve(pitch, radius, base)
+                scout = prefix_dragon(dragon, max(SCOUT_BENCHES, *active, 0) + 1)
+                found = _look(geometry, scout, step, active, seen)
+                if progress:
+                    progress(f"{problem}: rejected (new peaks); trust region {scale:g}")
+            else:
+                if base is not None and pinned:
+                    scale = min(1.0, 2 * scale)  # accepted: let the region grow again
+            peaks = {peak: moment for peak, moment, _ in found}
+            base, base_top = design, max(ratio for _, _, ratio in found)
+        model = turnaround_design_nlp(
+            pitch, radius, dragon, tuple(peaks), (), objective, ratio_bounds,
+            _passage(geometry, dragon),
+        )  # fmt: skip
+        base_geometry = design_curve(pitch, radius, base)
+        x0 = _guess(model, base_geometry, base, 2.0, list(peaks.values()), dragon, ())
+        lbx, ubx, lbg, ubg = model.bounds()
+        _trust_region(model, lbx, ubx, base, list(peaks.values()), scale)
+        solver = IpoptProblem(model.nlp, IpoptSettings(max_iter=150, tol=1e-12), "design")
+        try:
+            bound = np.array([limit_ratio * (1 - BOUND_MARGIN)])
+            solution = solver.solve(x0, bound, lbg, ubg, lbx, ubx)
+        except SolveError as error:
+            # A tracked moment near a singular chain: try a smaller step from the base.
+            exchanges.append({"design": _named(base), "nlp_failed": str(error), "scale": scale})
+            if progress:
+                progress(f"{problem}: NLP failed ({error.status}); trust region {scale / 4:g}")
+            scale /= 4
+            if scale < MIN_SCALE:
+                raise DesignError(
+                    f"the {problem} exchange loop stalled at {_named(base)}: the trust region "
+                    f"shrank below {MIN_SCALE:g} of its size; last NLP failure: {error}"
+                ) from error
+            design, pinned = base, True
+            continue
+        solved = (model, solution)
+        design = model.design(solution.x)
+        z = max(_tracked_ratios(model, solution.x))
+        pinned = _pinned(solution.x, lbx, ubx, model)
+        rows = np.array(model.row_names)
+        active = frozenset(
+            peak.handle
+            for j, peak in enumerate(model.peaks)
+            if abs(solution.lam_g[rows == f"peak {j} ratio of handle {peak.handle}"][0])
+            > MULTIPLIER_TOL
+        )
+    raise DesignError(f"the {problem} exchange loop did not converge in {MAX_EXCHANGES} rounds")
+
+
+def _worse(problem: str, top: float, base_top: float, limit_ratio: float) -> bool:
+    """Whether a scanned design is to be rejected in favour of the base."""
+    if problem == "shortest":
+        return top > limit_ratio * (1 + ACCEPT_SLACK)
+    return top > base_top * (1 + ACCEPT_SLACK)
+
+
+def _named(design: np.ndarray) -> dict:
+    return dict(zip(DESIGN_NAMES, np.asarray(design, float).tolist(), strict=True))
+
+
+def _tracked_ratios(model: DesignNLP, x: np.ndarray) -> list[float]:
+    """The NLP's ratio -w_k at every tracked peak."""
+    return [
+        float(-model.block_values(x, j)["w"][peak.handle]) for j, peak in enumerate(model.peaks)
+    ]
+
+
+def _pinned(x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, model: DesignNLP) -> bool:
+    """Whether a trust-region bound (not a bound of the problem) holds the solution."""
+    full_lbx, full_ubx = model.bounds()[:2]
+    tight = 1e-9 * (1 + np.abs(x))
+    on_lower = (x - lbx <= tight) & (lbx > full_lbx)
+    on_upper = (ubx - x <= tight) & (ubx < full_ubx)
+    return bool(np.any(on_lower | on_upper))
+
+
+def _trust_region(model: DesignNLP, lbx, ubx, design, moments, scale: float) -> None:
+    """Keep the design near the scanned one and each peak's moment on its own hill."""
+    lbx[:3] = np.maximum(lbx[:3], design - scale * DESIGN_STEP)
+    ubx[:3] = np.minimum(ubx[:3], design + scale * DESIGN_STEP)
+    for block, moment in zip(model.blocks, moments, strict=False):
+        if block.kind == "peak":
+            end = block.start + block.size() - 1
+            lbx[end], ubx[end] = moment - MOMENT_WINDOW, moment + MOMENT_WINDOW
+
+
+def _optimum(problem, model, solution, geometry, exchanges, started, converged=True):
+    lam = solution.lam_g
+    names = np.array(model.row_names)
+    peak_rows = []
+    for j, peak in enumerate(model.peaks):
+        values = model.block_values(solution.x, j)
+        row = names == f"peak {j} ratio of handle {peak.handle}"
+        peak_rows.append(
+            {
+                "handle": peak.handle,
+                "moment_s": float(values["t"]),
+                "kind": "smooth" if peak.crossing is None else "kink",
+                "crossing": None if peak.crossing is None else list(peak.crossing),
+                "ratio": float(-values["w"][peak.handle]),
+                "multiplier": float(lam[row][0]),
+            }
+        )
+    active = []
+    for name in dict.fromkeys(model.row_names):
+        if name.startswith("peak ") and ("chain" in name or "rates" in name or "accel" in name):
+            continue
+        mult = float(np.max(np.abs(lam[names == name])))
+        if mult > MULTIPLIER_TOL and not name.startswith("peak "):
+            active.append({"constraint": name, "multiplier": mult})
+    lbx, ubx = model.bounds()[:2]
+    for i, name in enumerate(DESIGN_NAMES):
+        side = "upper" if solution.lam_x[i] > 0 else "lower"
+        value = solution.x[i]
+        if abs(solution.lam_x[i]) > MULTIPLIER_TOL and min(value - lbx[i], ubx[i] - value) <= 1e-9:
+            bound = ubx[i] if side == "upper" else lbx[i]
+            active.append(
+                {
+                    "constraint": f"{name} at its {side} bound {bound:.12g}",
+                    "multiplier": float(abs(solution.lam_x[i])),
+                }
+            )
+    design = model.design(solution.x)
+    return DesignOptimum(
+        problem=problem,
+        design=dict(zip(DESIGN_NAMES, design.tolist(), strict=True)),
+        geometry=geometry,
+        length=geometry.length,
+        peak_ratio=max(_tracked_ratios(model, solution.x)),
+        peaks=peak_rows,
+        active=active,
+        exchanges=exchanges,
+        seconds=time.perf_counter() - started,
+        converged=converged,
+        extra={"objective": solution.objective},
+    )
+
+
+def pareto_front(
+    pitch: float,
+    radius: float,
+    dragon: Dragon,
+    limit_ratio: float,
+    fastest: DesignOptimum,
+    points: int,
+    progress: Callable[[str], None] | None = None,
+) -> list[DesignOptimum | DesignError]:
+    """Problem C: the shortest design for bounds rho_bar from B's rho* up to ``limit_ratio``.
+
+    The epsilon-constraint method: ``points`` bounds strictly between B's rho*
+    and ``limit_ratio``, then ``limit_ratio`` itself, whose optimum is problem A.
+    Each solve starts from the default start (the symmetric k = 1 curve on the
+    disc's boundary): starting from the previous optimum proved fragile on the
+    rugged landscape near irregular designs. A bound whose loop fails is kept
+    as its :class:`DesignError`.
+    """
+    levels = fastest.peak_ratio + (limit_ratio - fastest.peak_ratio) * np.linspace(
+        0.0, 1.0, points + 2
+    )
+    front: list[DesignOptimum | DesignError] = []
+    for level in levels[1:]:
+        try:
+            found = optimise_design(
+                "shortest", pitch, radius, dragon, float(level), progress=progress
+            )
+        except DesignError as error:
+            front.append(error)
+            continue
+        front.append(found)
+    return front

@@ -1,0 +1,178 @@
+"""The general S-curve (entry and exit free) and the design NLP's exchange loop.
+
+Expected values come from the independent construction
+(``solvers.independent.turnaround_reference``, brentq on the tangency equation),
+from geometric facts (tangency, the spirals' directions of motion) and from the
+independent peak search on the optimum.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from formulation.biarc import biarc_constants_function
+from formulation.dragon import Dragon
+from formulation.turnaround import TurnaroundPath, s_curve
+from solvers.independent import turnaround_reference as reference
+from solvers.independent.speed_peak import peak_search
+
+PITCH, RADIUS = 1.7, 4.5
+THETA_MAX = RADIUS / (PITCH / (2 * math.pi))
+DESIGNS = [(THETA_MAX, THETA_MAX - 1.0, 2.0), (12.0, THETA_MAX, 0.7), (9.0, 14.0, 1.3)]
+
+
+def _motion_direction(theta: float) -> np.ndarray:
+    """The direction of motion on both spirals at polar angle theta, -(e_r + theta e_t) / w."""
+    e_r = np.array([math.cos(theta), math.sin(theta)])
+    e_t = np.array([-math.sin(theta), math.cos(theta)])
+    v = -(e_r + theta * e_t)
+    return v / np.linalg.norm(v)
+
+
+def test_symmetric_biarc_is_the_contest_closed_form() -> None:
+    g = s_curve(PITCH, RADIUS, 2.0)
+    c = np.asarray(biarc_constants_function()(PITCH, g.entry_theta, g.entry_theta, 2.0)).ravel()
+    expected = [*g.arc1.centre, g.arc1.radius, g.arc1.start_angle, g.arc1.turn]
+    expected += [*g.arc2.centre, g.arc2.radius, g.arc2.start_angle, g.arc2.turn]
+    np.testing.assert_allclose(c[:10], expected, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(c[10:], g.tangent_point, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("theta_e, theta_x, ratio", DESIGNS)
+def test_general_biarc_agrees_with_the_independent_construction(theta_e, theta_x, ratio) -> None:
+    g = s_curve(PITCH, RADIUS, ratio, theta_e, theta_x)
+    ref = reference.construct_s_curve(PITCH, RADIUS, ratio, theta_e, exit_theta=theta_x)
+    for mine, theirs in (
+        (g.arc1.centre, ref.centre1),
+        (g.arc2.centre, ref.centre2),
+        (g.tangent_point, ref.tangent_point),
+        (g.exit, ref.exit),
+    ):
+        np.testing.assert_allclose(mine, theirs, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        [g.arc1.radius, g.arc2.radius, g.arc1.turn, g.arc2.turn, g.length],
+        [ref.r1, ref.r2, ref.turn1, ref.turn2, ref.length],
+        rtol=0,
+        atol=1e-9,
+    )
+
+
+@pytest.mark.parametrize("theta_e, theta_x, ratio", DESIGNS)
+def test_general_biarc_is_tangent_everywhere(theta_e, theta_x, ratio) -> None:
+    g = s_curve(PITCH, RADIUS, ratio, theta_e, theta_x)
+    c1, c2 = np.array(g.arc1.centre), np.array(g.arc2.centre)
+    assert np.linalg.norm(c2 - c1) == pytest.approx(g.arc1.radius + g.arc2.radius, abs=1e-12)
+    assert g.arc1.radius / g.arc2.radius == pytest.approx(ratio, rel=1e-12)
+    # Arc 1 starts at P moving along the in-spiral; arc 2 ends at X moving along the out-spiral.
+    np.testing.assert_allclose(g.arc1.point(0.0), g.entry, atol=1e-12)
+    np.testing.assert_allclose(g.arc2.point(1.0), g.exit, atol=1e-12)
+    np.testing.assert_allclose(g.arc1.point(1.0), g.tangent_point, atol=1e-12)
+    np.testing.assert_allclose(g.arc2.point(0.0), g.tangent_point, atol=1e-12)
+    for arc, fraction, theta in ((g.arc1, 0.0, theta_e), (g.arc2, 1.0, theta_x)):
+        angle = arc.start_angle + fraction * arc.turn
+        sense = math.copysign(1.0, arc.turn)
+        tangent = sense * np.array([-math.sin(angle), math.cos(angle)])
+        np.testing.assert_allclose(tangent, _motion_direction(theta), atol=1e-12)
+
+
+def test_path_runs_onto_the_out_spiral_at_the_exit() -> None:
+    g = s_curve(PITCH, RADIUS, 1.3, 9.0, 14.0)
+    path = TurnaroundPath(g)
+    u = ca.SX.sym("u")
+    point = ca.Function("p", [u], list(path.point(u, ca.DM(path.params))))
+    for du, expected in ((0.0, g.exit), (-1e-9, g.exit)):
+        np.testing.assert_allclose(np.ravel(point(-g.length + du)), expected, atol=2e-9)
+    # Further on, the point is -p(theta) with the spiral arc length measured from theta_X.
+    ref = reference.construct_s_curve(PITCH, RADIUS, 1.3, 9.0, exit_theta=14.0)
+    beyond = -g.length - 5.0
+    x, y = reference.points(ref, np.array([beyond]))
+    np.testing.assert_allclose(np.ravel(point(beyond)), [x[0], y[0]], atol=1e-9)
+
+
+def test_an_exit_outside_the_disc_is_refused_by_name() -> None:
+    with pytest.raises(ValueError, match="exit_theta must be in"):
+        s_curve(PITCH, RADIUS, 1.0, 10.0, THETA_MAX * 1.01)
+
+
+@pytest.mark.slow
+def test_fastest_design_is_certified_by_the_independent_peak_search() -> None:
+    """Problem B on a 12-bench dragon (the peaks sit in the first handles).
+
+    The NLP's rho* must match the numpy peak search at the optimum to 1e-9, beat the
+    contest curve's, and every small move of a design variable must be no better.
+    """
+    from solvers.tasks.turnaround_design import design_curve, optimise_design
+
+    dragon = Dragon(n_benches=12)
+    links = dragon.link_lengths
+    found = optimise_design("fastest", PITCH, RADIUS, dragon)
+    assert found.converged
+
+    def rho(design) -> float:
+        g = design_curve(PITCH, RADIUS, np.asarray(design))
+        curve = reference.construct_s_curve(
+            PITCH, RADIUS, g.ratio, g.entry_theta, exit_theta=g.exit_theta
+        )
+        window = (0.0, g.length + links.sum() + 1.0)
+        return peak_search(curve, links, window, 0.05).ratio
+
+    design = np.array([found.design[k] for k in ("entry_theta", "exit_theta", "ratio")])
+    independent = rho(design)
+    assert abs(independent - found.peak_ratio) <= 1e-9
+    assert independent < rho([THETA_MAX, THETA_MAX, 2.0])
+    for axis in range(3):
+        for sign in (-1, 1):
+            moved = design.copy()
+            moved[axis] += sign * 1e-3
+            if moved[axis] > THETA_MAX and axis < 2:
+                continue  # outside the disc: not a design
+            assert rho(moved) >= independent - 1e-12
+
+
+def test_design_refuses_a_limit_at_the_head_speed_and_writes_nothing(tmp_path, capsys) -> None:
+    from experiments.cli import main
+
+    out = tmp_path / "design"
+    assert main(["design", "--limit", "1.0", "--head-speed", "1.0", "--out", str(out)]) == 2
+    assert "limit must be > the head speed 1.0 m/s" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_the_design_problem_must_be_named() -> None:
+    from solvers.tasks.turnaround_design import optimise_design
+
+    with pytest.raises(ValueError, match="problem must be 'shortest' or 'fastest'"):
+        optimise_design("quickest")
+
+
+@pytest.mark.slow
+def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
+    """``bench-dragon design`` with 12 benches: files, and each claim checked independently."""
+    import json
+
+    from experiments.cli import main
+
+    out = tmp_path / "design"
+    args = ["design", "--n-benches", "12", "--pareto-points", "1", "--quiet", "--out", str(out)]
+    assert main(args) == 0
+    for name in ("design.json", "design_curves.png", "design_pareto.png", "design_viewer.html"):
+        assert (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "design.json").read_text())
+    fastest, shortest, contest = summary["fastest"], summary["shortest"], summary["contest"]
+    for found in (fastest, shortest):
+        independent = found["independent"]
+        assert independent["admissible"], independent
+        assert abs(independent["peak_ratio"] - found["peak_speed_ratio"]) <= 1e-9
+        assert independent["certificate"]["contact"] is False
+        assert independent["max_radius"] <= RADIUS + 1e-9
+    # B lets the head go faster than the contest curve; A is shorter and within the limit.
+    assert fastest["independent"]["peak_ratio"] < contest["peak_ratio"]
+    assert shortest["independent"]["peak_ratio"] <= summary["limit_ratio"]
+    assert shortest["length_m"] < contest["length_m"]
+    # Along the front a looser bound never gives a longer optimum.
+    lengths = [p["length_m"] for p in summary["pareto_front"] if "length_m" in p]
+    assert all(b <= a + 1e-9 for a, b in zip(lengths, lengths[1:], strict=False))
