@@ -11,6 +11,7 @@ writes ``design.json`` and ``design_curves.png``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -23,7 +24,12 @@ from experiments.progress import Progress
 from experiments.tasks import BY_NAME
 from experiments.viewer import design_viewer_html
 from formulation.turnaround import TurnaroundGeometry
-from solvers.independent.design_check import check_design
+from solvers.independent.design_check import (
+    brute_force_grid,
+    check_design,
+    no_better_than,
+    perturbation_check,
+)
 from solvers.scenario import DesignSettings, TurnaroundScenario
 from solvers.tasks.turnaround_design import (
     DesignError,
@@ -73,6 +79,10 @@ def run(
     for name, found in (("fastest", fastest), ("shortest", shortest)):
         with progress.step(f"checking {name}: peak search, gaps, certificate over the passage"):
             results[name] = _section(found, scenario, settings, limit_ratio)
+    if settings.grid_levels:
+        for name, found in (("fastest", fastest), ("shortest", shortest)):
+            with progress.step(f"{name}: brute-force grid and perturbations (independent)"):
+                results[name].update(_optimality(name, found, scenario, settings, limit_ratio))
     with progress.step("checking the front's points: peak search and sampled gaps"):
         points = [_front_point(item, scenario, settings, limit_ratio) for item in front[:-1]]
     summary = {
@@ -162,7 +172,8 @@ def _section(found: DesignOptimum, scenario, settings, limit_ratio: float) -> di
     if agreement is None or agreement > AGREEMENT_TOL * found.peak_ratio:
         raise RuntimeError(
             f"the {found.problem} design's rho* {found.peak_ratio!r} (NLP) and the independent "
-            f"peak search's {independent!r} disagree by more than {AGREEMENT_TOL:g} (relative)"
+            f"peak search's {independent!r} disagree by more than {AGREEMENT_TOL:g} (relative); "
+            f"the independent check says: {evidence.get('irregular_reason') or evidence['status']}"
         )
     return {
         "design": found.design,
@@ -177,6 +188,60 @@ def _section(found: DesignOptimum, scenario, settings, limit_ratio: float) -> di
         "independent": evidence,
         "independent_minus_nlp_peak_ratio": agreement,
         "seconds": found.seconds,
+    }
+
+
+GRID_TOL = {"shortest": 1e-6, "fastest": 1e-9}
+"""How much better (m of L, or of rho*) than the NLP's optimum a grid point may be."""
+
+
+def _optimality(problem: str, found: DesignOptimum, scenario, settings, limit_ratio) -> dict:
+    """The brute-force grid and the perturbation check of one optimum; raise if beaten.
+
+    Raises
+    ------
+    RuntimeError
+        If an admissible grid point or neighbour beats the NLP's optimum.
+    """
+    common = (scenario.pitch, scenario.radius, scenario.dragon)
+    grid = brute_force_grid(
+        *common, limit_ratio=limit_ratio, problem=problem, levels=settings.grid_levels
+    )
+    value = found.length if problem == "shortest" else found.peak_ratio
+    beaten = not no_better_than(grid, value, GRID_TOL[problem])
+    moved = perturbation_check(
+        *common, tuple(found.design.values()), problem=problem, limit_ratio=limit_ratio,
+        steps=(1e-3,),
+    )  # fmt: skip
+    if beaten or not moved.locally_optimal:
+        by = (
+            f"the brute-force grid's best {grid.objective(grid.best)!r}"
+            if beaten
+            else "a perturbed design"
+        )
+        raise RuntimeError(f"the {problem} design {found.design} is beaten by {by}")
+    best = grid.best
+    return {
+        "brute_force_grid": {
+            "levels": settings.grid_levels,
+            "points": len(grid.points),
+            "full_checks": grid.n_full_checks,
+            "best": None if best is None else dataclasses.asdict(best),
+            "none_better_beyond": GRID_TOL[problem],
+            "seconds": grid.seconds,
+        },
+        "perturbations": {
+            "locally_optimal": moved.locally_optimal,
+            "neighbours": [
+                {
+                    "variable": n.variable,
+                    "delta": n.delta,
+                    "status": n.status,
+                    "objective": n.objective,
+                }
+                for n in moved.neighbours
+            ],  # fmt: skip
+        },
     }
 
 

@@ -546,6 +546,17 @@ class DesignSettings:
             kind=int,
         ),
     )
+    grid_levels: int = field(
+        default=0,
+        metadata=spec(
+            "refinement levels of the brute-force grid, which also turns on the perturbation "
+            "check (0: neither; minutes at contest scale)",
+            low=0,
+            high=8,
+            low_open=False,
+            kind=int,
+        ),
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -157,7 +157,8 @@ def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
     from experiments.cli import main
 
     out = tmp_path / "design"
-    args = ["design", "--n-benches", "12", "--pareto-points", "1", "--quiet", "--out", str(out)]
+    args = ["design", "--n-benches", "12", "--pareto-points", "1", "--grid-levels", "1"]
+    args += ["--quiet", "--out", str(out)]
     assert main(args) == 0
     for name in ("design.json", "design_curves.png", "design_pareto.png", "design_viewer.html"):
         assert (out / name).stat().st_size > 0, name
@@ -169,6 +170,9 @@ def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
         assert abs(independent["peak_ratio"] - found["peak_speed_ratio"]) <= 1e-9
         assert independent["certificate"]["contact"] is False
         assert independent["max_radius"] <= RADIUS + 1e-9
+        # The grid and the perturbations found nothing better (the run raises otherwise).
+        assert found["perturbations"]["locally_optimal"]
+        assert found["brute_force_grid"]["full_checks"] >= 1
     # B lets the head go faster than the contest curve; A is shorter and within the limit.
     assert fastest["independent"]["peak_ratio"] < contest["peak_ratio"]
     assert shortest["independent"]["peak_ratio"] <= summary["limit_ratio"]
