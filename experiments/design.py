@@ -66,15 +66,12 @@ def run(
         contest = _evidence(scenario, (theta_max, theta_max, scenario.ratio), limit_ratio)
     with progress.step("problem B: the fastest admissible S-curve (exchange loop)"):
         fastest = optimise_design("fastest", limit_ratio=limit_ratio, **common)
-    with progress.step(
-        f"problems C and A: the front, {settings.pareto_points} bounds, then A (exchange loops)"
-    ):
+    with progress.step("problem A: the shortest admissible S-curve (exchange loop)"):
+        shortest = optimise_design("shortest", limit_ratio=limit_ratio, **common)
+    with progress.step(f"problem C: {settings.pareto_points} bounds of the front (continuation)"):
         front = pareto_front(
-            limit_ratio=limit_ratio, fastest=fastest, points=settings.pareto_points, **common
+            shortest=shortest, fastest=fastest, points=settings.pareto_points, **common
         )
-    shortest = front[-1]
-    if isinstance(shortest, DesignError):
-        raise shortest
     results = {}
     for name, found in (("fastest", fastest), ("shortest", shortest)):
         with progress.step(f"checking {name}: peak search, gaps, certificate over the passage"):
@@ -84,7 +81,7 @@ def run(
             with progress.step(f"{name}: brute-force grid and perturbations (independent)"):
                 results[name].update(_optimality(name, found, scenario, settings, limit_ratio))
     with progress.step("checking the front's points: peak search and sampled gaps"):
-        points = [_front_point(item, scenario, settings, limit_ratio) for item in front[:-1]]
+        points = [_front_point(item, scenario, settings, limit_ratio) for item in front]
     summary = {
         "task": "design",
         "scenario": BY_NAME["design"].section(scenario, settings),

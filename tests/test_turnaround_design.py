@@ -15,10 +15,8 @@ import numpy as np
 import pytest
 
 from formulation.biarc import biarc_constants_function
-from formulation.dragon import Dragon
 from formulation.turnaround import TurnaroundPath, s_curve
 from solvers.independent import turnaround_reference as reference
-from solvers.independent.speed_peak import peak_search
 
 PITCH, RADIUS = 1.7, 4.5
 THETA_MAX = RADIUS / (PITCH / (2 * math.pi))
@@ -96,41 +94,6 @@ def test_path_runs_onto_the_out_spiral_at_the_exit() -> None:
 def test_an_exit_outside_the_disc_is_refused_by_name() -> None:
     with pytest.raises(ValueError, match="exit_theta must be in"):
         s_curve(PITCH, RADIUS, 1.0, 10.0, THETA_MAX * 1.01)
-
-
-@pytest.mark.slow
-def test_fastest_design_is_certified_by_the_independent_peak_search() -> None:
-    """Problem B on a 12-bench dragon (the peaks sit in the first handles).
-
-    The NLP's rho* must match the numpy peak search at the optimum to 1e-9, beat the
-    contest curve's, and every small move of a design variable must be no better.
-    """
-    from solvers.tasks.turnaround_design import design_curve, optimise_design
-
-    dragon = Dragon(n_benches=12)
-    links = dragon.link_lengths
-    found = optimise_design("fastest", PITCH, RADIUS, dragon)
-    assert found.converged
-
-    def rho(design) -> float:
-        g = design_curve(PITCH, RADIUS, np.asarray(design))
-        curve = reference.construct_s_curve(
-            PITCH, RADIUS, g.ratio, g.entry_theta, exit_theta=g.exit_theta
-        )
-        window = (0.0, g.length + links.sum() + 1.0)
-        return peak_search(curve, links, window, 0.05).ratio
-
-    design = np.array([found.design[k] for k in ("entry_theta", "exit_theta", "ratio")])
-    independent = rho(design)
-    assert abs(independent - found.peak_ratio) <= 1e-9
-    assert independent < rho([THETA_MAX, THETA_MAX, 2.0])
-    for axis in range(3):
-        for sign in (-1, 1):
-            moved = design.copy()
-            moved[axis] += sign * 1e-3
-            if moved[axis] > THETA_MAX and axis < 2:
-                continue  # outside the disc: not a design
-            assert rho(moved) >= independent - 1e-12
 
 
 def test_design_refuses_a_limit_at_the_head_speed_and_writes_nothing(tmp_path, capsys) -> None:

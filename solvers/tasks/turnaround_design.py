@@ -75,6 +75,8 @@ DESIGN_STEP = np.array([1.0, 1.0, 0.5])
 ACCEPT_SLACK = 1e-3
 """A step is accepted while the scanned rho* exceeds the bound (A) or the base's (B) by less
 than this fraction; beyond, the loop returns to the base with the new peaks tracked."""
+FRONT_STEP = 0.05
+"""Largest change of rho_bar between two solves of the front's continuation."""
 MIN_SCALE = 1e-3
 """The loop gives up when the trust region has shrunk below this fraction of DESIGN_STEP."""
 MOMENT_WINDOW = 0.5
@@ -512,31 +514,41 @@ def pareto_front(
     pitch: float,
     radius: float,
     dragon: Dragon,
-    limit_ratio: float,
+    shortest: DesignOptimum,
     fastest: DesignOptimum,
     points: int,
     progress: Callable[[str], None] | None = None,
 ) -> list[DesignOptimum | DesignError]:
-    """Problem C: the shortest design for bounds rho_bar from B's rho* up to ``limit_ratio``.
+    """Problem C: the shortest design for ``points`` bounds rho_bar strictly between B and A.
 
-    The epsilon-constraint method: ``points`` bounds strictly between B's rho*
-    and ``limit_ratio``, then ``limit_ratio`` itself, whose optimum is problem A.
-    Each solve starts from the default start (the symmetric k = 1 curve on the
-    disc's boundary): starting from the previous optimum proved fragile on the
-    rugged landscape near irregular designs. A bound whose loop fails is kept
-    as its :class:`DesignError`.
+    The epsilon-constraint method, by continuation from A (the bound at the
+    limit): each bound is reached from the previous optimum in steps of at most
+    :data:`FRONT_STEP` in rho_bar, every step an exchange loop started from the
+    step before. If a step stalls, the bound is tried once from the default
+    start; if that fails too its :class:`DesignError` is kept in the list and
+    the next bound continues from the last success. Returned in the order of
+    rising rho_bar (from the B end towards A).
     """
-    levels = fastest.peak_ratio + (limit_ratio - fastest.peak_ratio) * np.linspace(
-        0.0, 1.0, points + 2
-    )
+    top, bottom = shortest.peak_ratio, fastest.peak_ratio
+    levels = bottom + (top - bottom) * np.linspace(0.0, 1.0, points + 2)[1:-1]
     front: list[DesignOptimum | DesignError] = []
-    for level in levels[1:]:
+    level_at, start = top, tuple(shortest.design.values())
+    for level in levels[::-1]:
+        steps = max(1, math.ceil((level_at - level) / FRONT_STEP))
         try:
-            found = optimise_design(
-                "shortest", pitch, radius, dragon, float(level), progress=progress
-            )
-        except DesignError as error:
-            front.append(error)
-            continue
+            for bound in np.linspace(level_at, level, steps + 1)[1:]:
+                found = optimise_design(
+                    "shortest", pitch, radius, dragon, float(bound), start, progress=progress
+                )
+                start = tuple(found.design.values())
+        except DesignError:
+            try:
+                found = optimise_design(
+                    "shortest", pitch, radius, dragon, float(level), progress=progress
+                )
+            except DesignError as error:
+                front.append(error)
+                continue
         front.append(found)
-    return front
+        level_at, start = float(level), tuple(found.design.values())
+    return front[::-1]
