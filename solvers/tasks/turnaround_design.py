@@ -524,9 +524,9 @@ def pareto_front(
     The epsilon-constraint method, by continuation from A (the bound at the
     limit): each bound is reached from the previous optimum in steps of at most
     :data:`FRONT_STEP` in rho_bar, every step an exchange loop started from the
-    step before. If a step stalls, the bound is tried once from the default
-    start; if that fails too its :class:`DesignError` is kept in the list and
-    the next bound continues from the last success. Returned in the order of
+    step before. If a step stalls, the bound is tried from the default start,
+    then from B's design; if both fail too the last :class:`DesignError` is kept
+    in the list and the next bound continues from the last success. Returned in the order of
     rising rho_bar (from the B end towards A).
     """
     top, bottom = shortest.peak_ratio, fastest.peak_ratio
@@ -542,13 +542,29 @@ def pareto_front(
                 )
                 start = tuple(found.design.values())
         except DesignError:
-            try:
-                found = optimise_design(
-                    "shortest", pitch, radius, dragon, float(level), progress=progress
-                )
-            except DesignError as error:
-                front.append(error)
+            found = _first_success(
+                [
+                    dict(start=None),  # the default start
+                    dict(start=tuple(fastest.design.values())),
+                ],
+                pitch, radius, dragon, float(level), progress,
+            )  # fmt: skip
+            if isinstance(found, DesignError):
+                front.append(found)
                 continue
         front.append(found)
         level_at, start = float(level), tuple(found.design.values())
     return front[::-1]
+
+
+def _first_success(starts, pitch, radius, dragon, level, progress) -> DesignOptimum | DesignError:
+    """The shortest design at bound ``level`` from the first of ``starts`` that converges."""
+    error = DesignError("no start given")
+    for start in starts:
+        try:
+            return optimise_design(
+                "shortest", pitch, radius, dragon, level, start["start"], progress=progress
+            )
+        except DesignError as failed:
+            error = failed
+    return error
