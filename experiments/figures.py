@@ -64,11 +64,13 @@ def dragon_snapshots(
 
 
 def bench_polygons(ax: plt.Axes, corners: np.ndarray, benches, **style) -> None:
-    """Draw the rectangles of ``benches`` from ``corners`` (n_benches, 4, 2)."""
-    from matplotlib.patches import Polygon
+    """Draw the rectangles of ``benches`` from ``corners`` (n_benches, 4, 2).
 
-    for j in benches:
-        ax.add_patch(Polygon(corners[j], closed=True, **style))
+    One collection for all of them (a patch each takes ~2 ms per bench to add).
+    """
+    from matplotlib.collections import PolyCollection
+
+    ax.add_collection(PolyCollection([corners[j] for j in benches], closed=True, **style))
 
 
 def contact_figure(

@@ -161,6 +161,10 @@ def _pairs_figure(found: Termination, motion, dragon: Dragon, latest: float):
     return fig
 
 
+_BLOCK = 1 << 16
+"""(pair, time) values :func:`smallest_gaps` computes at a time."""
+
+
 def smallest_gaps(motion, dragon: Dragon, times: np.ndarray, exact_below: float = 0.01):
     """Smallest signed distance over all non-adjacent pairs at each time (m).
 
@@ -180,13 +184,18 @@ def smallest_gaps(motion, dragon: Dragon, times: np.ndarray, exact_below: float 
     apart = np.linalg.norm(centre[i, sampled] - centre[j, sampled], axis=2)
     near = np.flatnonzero((apart - reach[i, sampled] - reach[j, sampled]).min(axis=1) < 0.5)
     i, j = i[near], j[near]
-    gap = rectangles.separating_axis_gap(_frames(frames, i), _frames(frames, j))
-    close = gap < exact_below
     corners = rectangles.bench_corners(x, y, dragon)
-    pair, moment = np.nonzero(close)
-    exact = rectangles.signed_distance(corners[i[pair], moment], corners[j[pair], moment])
-    gap[close] = exact.distance
-    return gap.min(axis=0)
+    smallest = np.full(times.size, np.inf)
+    step = max(1, _BLOCK // times.size)  # pairs at a time: their frames stay in cache
+    for lo in range(0, i.size, step):
+        a, b = i[lo : lo + step], j[lo : lo + step]
+        gap = rectangles.separating_axis_gap(_frames(frames, a), _frames(frames, b))
+        close = gap < exact_below
+        pair, moment = np.nonzero(close)
+        exact = rectangles.signed_distance(corners[a[pair], moment], corners[b[pair], moment])
+        gap[close] = exact.distance
+        np.minimum(smallest, gap.min(axis=0), out=smallest)
+    return smallest
 
 
 def _frames(frames: rectangles.RectangleFrames, benches: np.ndarray) -> rectangles.RectangleFrames:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import pickle
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +18,12 @@ import pytest
 
 from formulation.dragon import Dragon
 from solvers.independent import reference
-from solvers.independent.certificate import CertificateSettings, certify, spiral_motion
+from solvers.independent.certificate import (
+    CertificateSettings,
+    certify,
+    certify_many,
+    spiral_motion,
+)
 from solvers.independent.rectangles import bench_corners, signed_distance
 
 DRAGON = Dragon()
@@ -229,6 +235,62 @@ def test_interval_well_before_the_contact_is_free():
     assert cert.closest["gap"] - cert.min_gap_bound <= 1e-4 + 1e-12
     times = np.array([0.0, 100.0, 200.0, cert.closest["time"], 300.0])
     assert pair_gaps(dragon_corners(PITCH, SPEED, times)).min() >= cert.min_gap_bound
+
+
+def same_certificate(mine, theirs) -> None:
+    """Every field equal (arrays element by element), but the wall time."""
+    for f in dataclasses.fields(mine):
+        if f.name == "seconds":
+            continue
+        a, b = getattr(mine, f.name), getattr(theirs, f.name)
+        if isinstance(a, np.ndarray):
+            np.testing.assert_array_equal(a, b)
+        else:
+            assert a == b, f.name
+
+
+def test_certificates_side_by_side_are_those_one_by_one():
+    """certify_many shares the reference solver's calls, and changes no certificate.
+
+    Three spiral motions (evaluated together) and a plain callable (evaluated
+    alone), with contacts and without, located and not; 30 benches.
+    """
+    dragon = Dragon(n_benches=30)
+    wrapped = spiral_motion(0.5, SPEED, THETA_START, dragon)
+
+    def plain(times):  # not a SpiralMotion: called on its own
+        return wrapped(times)
+
+    motions = [
+        spiral_motion(0.45, SPEED, THETA_START, dragon),
+        spiral_motion(0.55, 1.3, THETA_START, dragon),
+        spiral_motion(0.45, SPEED, 2 * math.pi * 12, dragon),
+        plain,
+    ]
+    intervals = [(150.0, 260.0), (0.0, 40.0), (40.0, 80.0), (0.0, 30.0)]
+    reported = []
+    for settings in (CertificateSettings(), CertificateSettings(locate=False)):
+        reported.clear()
+        together = certify_many(
+            motions, dragon, intervals, settings, report=lambda k, _: reported.append(k)
+        )
+        assert sorted(reported) == [0, 1, 2, 3]
+        assert [c.contact for c in together] == [True, False, True, False]
+        for motion, (t_start, t_end), mine in zip(motions, intervals, together, strict=True):
+            same_certificate(mine, certify(motion, dragon, t_start, t_end, settings))
+
+
+def test_certificates_side_by_side_need_an_interval_each():
+    with pytest.raises(ValueError, match="intervals"):
+        certify_many([spiral_motion(PITCH, SPEED, THETA_START, DRAGON)], DRAGON, [])
+
+
+def test_spiral_motion_is_a_picklable_value():
+    """Sent to worker processes: the copy moves the same, bit for bit."""
+    motion = spiral_motion(PITCH, SPEED, THETA_START, DRAGON)
+    copy = pickle.loads(pickle.dumps(motion))
+    for a, b in zip(motion(np.array([0.0, 10.0])), copy(np.array([0.0, 10.0])), strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 # --------------------------------------------------------------------------- #

@@ -13,7 +13,13 @@ from solvers.independent import rectangles, reference
 from solvers.tasks.min_pitch import (
     AGREEMENT_TOL,
     Approach,
+    _foreseeable,
+    _shares,
     approach_end,
+    bisect_pitch,
+    bisection_midpoints,
+    examine,
+    examine_many,
     feasible_islands,
     min_pitch,
 )
@@ -73,8 +79,8 @@ def test_other_radius(radius, pitches):
     check(min_pitch(pitches=pitches, radius=radius, bisect=True), radius)
 
 
-def fake(pitch: float, feasible: bool) -> Approach:
-    certificate = SimpleNamespace(contact=not feasible, closest={"gap": 0.1})
+def fake(pitch: float, feasible: bool, gap: float = 0.1) -> Approach:
+    certificate = SimpleNamespace(contact=not feasible, closest={"gap": gap})
     return Approach(pitch=pitch, t_end=1.0, certificate=certificate)
 
 
@@ -101,3 +107,55 @@ def test_bad_radius():
         approach_end(0.45, 0.45 * 16 + 0.1, 16.0, 1.0)
     with pytest.raises(ValueError, match="radius"):
         min_pitch(pitches=(0.44, 0.46), radius=-1.0)
+
+
+def test_foreseen_midpoints_are_the_bisections():
+    """With the threshold where guessed, the bisection visits exactly the foreseen pitches;
+    with another one, the foreseen ones are a prefix (the rest is certified on demand)."""
+    for threshold, guess in ((0.4503374, 0.4503374), (0.4531, 0.4503374)):
+        visited = []
+
+        def check(pitch, threshold=threshold, visited=visited):
+            visited.append(pitch)
+            return fake(pitch, pitch > threshold)
+
+        bracket = bisect_pitch(0.45, 0.46, check)
+        assert bracket[0] < threshold <= bracket[1]
+        foreseen = bisection_midpoints(0.45, 0.46, guess)
+        if threshold == guess:
+            assert visited == foreseen
+        else:
+            pairs = zip(visited, foreseen, strict=False)
+            common = next(k for k, (a, b) in enumerate(pairs) if a != b)
+            assert 0 < common < len(foreseen)
+
+
+def test_shares_balance_the_estimated_costs():
+    assert _shares([1.0] * 5, 1) == [[0, 1, 2, 3, 4]]
+    assert _shares([1.0] * 5, 2) == [[0, 2, 4], [1, 3]]  # alternately
+    assert _shares([5.0, 1.0, 1.0, 1.0, 1.0, 1.0], 2) == [[0], [1, 2, 3, 4, 5]]
+
+
+def test_pitches_examined_together_are_examined_one_by_one(small_dragon):
+    """examine_many (certificates side by side) gives each pitch's own certificate."""
+    pitches = [0.40, 0.45]
+    together = examine_many(pitches, radius=4.5, dragon=small_dragon)
+    for pitch, approach in zip(pitches, together, strict=True):
+        alone = examine(pitch, radius=4.5, dragon=small_dragon)
+        assert approach.pitch == alone.pitch and approach.t_end == alone.t_end
+        assert approach.feasible == alone.feasible
+        assert approach.certificate.min_gap_bound == alone.certificate.min_gap_bound
+        assert approach.certificate.closest == alone.certificate.closest
+
+
+def test_the_first_midpoints_are_foreseen_from_the_sweep():
+    """Nearest misses growing linearly from 0.4503374 m: the bisection's first midpoints,
+    those far from the extrapolated answer, are foreseen; none without two free pitches."""
+    answer = 0.4503374
+    sweep = [fake(0.44, False), fake(0.45, False)]
+    sweep += [fake(p, True, p - answer) for p in (0.46, 0.47)]
+    foreseen = _foreseeable(sweep, 2)
+    visited = bisection_midpoints(0.45, 0.46, answer)
+    assert 3 <= len(foreseen) < len(visited)
+    assert foreseen == visited[: len(foreseen)]
+    assert _foreseeable(sweep[:3], 2) == []

@@ -21,7 +21,9 @@ from solvers.independent.reference import (
     finite_difference_speeds,
     rigid_bench_speeds,
     spiral_chain,
+    spiral_chains,
     spiral_points,
+    spiral_states,
 )
 
 PITCH = 0.55
@@ -326,6 +328,61 @@ def test_mixed_regular_and_beyond_pi_times():
     for j, t in enumerate(times):  # each time alone gives the same chain
         alone = spiral_chain(PITCH, links, np.array([t]), V, THETA_START)[:, 0]
         np.testing.assert_allclose(theta[:, j], alone, rtol=2e-15, atol=0)
+
+
+def _calls():
+    """Calls of different pitches, speeds, starts and sizes (one without times, one with
+    times near the centre, where a link is beyond pi)."""
+    rng = np.random.default_rng(7)
+    calls = []
+    for k in range(12):
+        pitch, speed, start = 0.3 + 0.05 * k, 0.8 + 0.1 * (k % 4), 2 * math.pi * (14 + k % 5)
+        s_start = float(arc_length(pitch, start))
+        times = np.sort(rng.uniform(0.0, 0.9 * s_start / speed, int(rng.integers(1, 60))))
+        calls.append((pitch, times, speed, start))
+    calls.append((0.55, np.empty(0), 1.0, THETA_START))
+    s_start = float(arc_length(PITCH, THETA_START))
+    calls.append((PITCH, np.array([0.0, s_start - 1.0, s_start - 0.6]), V, THETA_START))
+    return calls
+
+
+def test_chains_of_several_calls_are_those_of_the_calls_one_by_one():
+    """Bit for bit: each call's Newton iterations stop where they would on its own.
+
+    (Concatenating the times of several calls into one call may change the last
+    bit of some angles: the iterations then run until all the times converged.)
+    """
+    links = LINKS[:40]
+    calls = _calls()
+    pitches, times, speeds, starts = (list(column) for column in zip(*calls, strict=True))
+    together = spiral_chains(pitches, links, times, speeds, starts)
+    for (pitch, times, speed, start), theta in zip(calls, together, strict=True):
+        np.testing.assert_array_equal(theta, spiral_chain(pitch, links, times, speed, start))
+
+
+def test_states_of_several_calls_are_points_and_rigid_speeds_along_the_tangent():
+    links = LINKS[:40]
+    calls = _calls()
+    pitches, times, speeds, starts = (list(column) for column in zip(*calls, strict=True))
+    states = spiral_states(pitches, links, times, speeds, starts)
+    for (pitch, times, speed, start), (x, y, vx, vy) in zip(calls, states, strict=True):
+        theta = spiral_chain(pitch, links, times, speed, start)
+        px, py = spiral_points(pitch, theta)
+        np.testing.assert_array_equal(x, px)
+        np.testing.assert_array_equal(y, py)
+        rigid = rigid_bench_speeds(pitch, theta, speed) if times.size else np.empty_like(x)
+        np.testing.assert_allclose(np.hypot(vx, vy), rigid, rtol=1e-14, atol=0)
+        tx, ty = _tangent_unit(pitch, theta)  # unit tangent towards smaller theta
+        along = (vx * tx + vy * ty) / np.maximum(np.hypot(vx, vy), 1e-300)
+        np.testing.assert_allclose(np.abs(along), 1.0, rtol=0, atol=1e-12)
+        assert np.all(along[0] > 0)  # the head moves towards the centre
+
+
+def test_several_calls_need_one_entry_each():
+    with pytest.raises(ValueError, match="one entry per call"):
+        spiral_chains([PITCH, PITCH], LINKS, [TIMES], [V, V], [THETA_START, THETA_START])
+    with pytest.raises(ValueError, match="pitch"):
+        spiral_chains([PITCH, -1.0], LINKS, [TIMES, TIMES], [V, V], [THETA_START] * 2)
 
 
 @pytest.fixture(scope="module")

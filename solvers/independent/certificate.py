@@ -147,6 +147,20 @@ the work only, not what is evaluated: for a motion whose value at a time does
 not depend on the other times of the call, the certificate is the same for
 every ``motion_batch``. (A motion solved by iteration until every time of the
 call has converged may differ in the last digits with the batch.)
+
+Several certificates at once
+----------------------------
+The search is a generator (``_Steps``) that asks for the motion at the times
+it needs and is sent the result; :func:`certify` answers each request with a
+call of its motion. :func:`certify_many` runs many searches side by side and
+answers the requests of one step together: the requests of
+:class:`SpiralMotion` (the motion of :func:`spiral_motion`) in one pass of the
+reference solver (:func:`solvers.independent.reference.spiral_states`), whose
+values are those of the separate calls bit for bit. A call of the reference
+solver costs far more per call than per time (a Newton iteration for each of
+the 200+ links, each on all the call's times), so sharing the calls of
+independent searches (a sweep over the pitch) saves most of that cost; every
+certificate is the same as from :func:`certify`.
 """
 
 from __future__ import annotations
@@ -154,9 +168,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Protocol, TypeVar
 
 import numpy as np
 
@@ -179,12 +193,20 @@ __all__ = [
     "Certificate",
     "CertificateSettings",
     "Motion",
+    "SpiralMotion",
     "certify",
+    "certify_many",
     "spiral_motion",
 ]
 
 Motion = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
 """``motion(times) -> (x, y, vx, vy)``, each (n_handles, len(times)), in m and m/s."""
+
+_T = TypeVar("_T")
+_Steps = Generator[np.ndarray, tuple, _T]
+"""A search, step by step: it yields the times at which it needs the motion, is sent the
+motion's output there, and returns its result. Whoever runs it calls the motion, so that
+several searches can share one call (:func:`certify_many`)."""
 
 _VARIATION = 0.5
 """Largest relative change of a rate between the ends of an interval where it is used."""
@@ -302,7 +324,7 @@ class CertificateSettings:
 # --------------------------------------------------------------------------- #
 def spiral_motion(
     pitch: float, head_speed: float, theta_start: float, dragon: BenchGeometry
-) -> Motion:
+) -> SpiralMotion:
     """Coiling in along the spiral r = b theta (b = pitch / 2 pi), by the reference solver.
 
     Parameters
@@ -318,7 +340,7 @@ def spiral_motion(
 
     Returns
     -------
-    Motion
+    SpiralMotion
         ``motion(times) -> (x, y, vx, vy)``. Every handle moves along the
         spiral: its velocity is its speed (the rigid-bench rule of
         :func:`solvers.independent.reference.rigid_bench_speeds`) times the unit tangent
@@ -331,20 +353,53 @@ def spiral_motion(
         outwards (its polar angle grows).
     """
     links = np.asarray(dragon.link_lengths, dtype=float)
+    return SpiralMotion(pitch, head_speed, theta_start, links)
 
-    def motion(times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        theta = reference.spiral_chain(pitch, links, times, head_speed, theta_start)
-        x, y = reference.spiral_points(pitch, theta)
-        speed = reference.rigid_bench_speeds(pitch, theta, head_speed)
-        c, s = np.cos(theta), np.sin(theta)
-        tx, ty = c - theta * s, s + theta * c  # dp/dtheta divided by b
-        ux, uy = x[:-1] - x[1:], y[:-1] - y[1:]
-        flip = np.sign((tx[:-1] * ux + ty[:-1] * uy) * (tx[1:] * ux + ty[1:] * uy))
-        sign = np.concatenate([np.ones_like(theta[:1]), np.cumprod(flip, axis=0)])
-        scale = -sign * speed / np.hypot(tx, ty)  # the head moves towards smaller theta
-        return x, y, scale * tx, scale * ty
 
-    return motion
+@dataclass(frozen=True, eq=False)
+class SpiralMotion:
+    """The motion of :func:`spiral_motion`: a picklable callable value.
+
+    Attributes
+    ----------
+    pitch, head_speed, theta_start : float
+        As in :func:`spiral_motion` (m, m/s, rad).
+    link_lengths : numpy.ndarray
+        Distance (m) of the two handles of each bench.
+    """
+
+    pitch: float
+    head_speed: float
+    theta_start: float
+    link_lengths: np.ndarray
+
+    def __call__(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return SpiralMotion.many([self], [times])[0]
+
+    @staticmethod
+    def many(
+        motions: Sequence[SpiralMotion], times: Sequence[np.ndarray]
+    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """``motions[k](times[k])`` for every k, in one pass per set of link lengths.
+
+        The values are those of the calls one by one, bit for bit
+        (:func:`solvers.independent.reference.spiral_states`).
+        """
+        groups: dict[bytes, list[int]] = {}
+        for k, motion in enumerate(motions):
+            groups.setdefault(motion.link_lengths.tobytes(), []).append(k)
+        states: list = [None] * len(motions)
+        for ks in groups.values():
+            solved = reference.spiral_states(
+                [motions[k].pitch for k in ks],
+                motions[ks[0]].link_lengths,
+                [times[k] for k in ks],
+                [motions[k].head_speed for k in ks],
+                [motions[k].theta_start for k in ks],
+            )
+            for k, state in zip(ks, solved, strict=True):
+                states[k] = state
+        return states
 
 
 # --------------------------------------------------------------------------- #
@@ -448,7 +503,12 @@ class _Benches:
 
     def index(self, bench: np.ndarray, slot: np.ndarray) -> np.ndarray:
         """Where bench ``bench`` at ``times[slot]`` is in the flattened arrays."""
-        return bench * self.times.size + slot
+        return _flat(bench, slot, self.times.size)
+
+
+def _flat(bench: np.ndarray, slot: np.ndarray, n_times: int) -> np.ndarray:
+    """Index of bench ``bench`` at slot ``slot`` in bench-major arrays of ``n_times`` slots."""
+    return bench * n_times + slot
 
 
 @dataclass(frozen=True)
@@ -480,7 +540,7 @@ class _RoundMotion:
         self.x, self.y, self.vx, self.vy = (np.empty(shape) for _ in range(4))
         self.have = np.zeros(times.size, dtype=bool)
 
-    def prepare(self, state: _Bisection, slots: np.ndarray, limit: int) -> None:
+    def prepare(self, state: _Bisection, slots: np.ndarray, limit: int) -> _Steps[None]:
         """Compute the slots of the coming level's midpoints, or all it may still need.
 
         All computed points inside the open items' intervals may still be
@@ -498,7 +558,7 @@ class _RoundMotion:
         missing = self._missing(slots[inside & (slots >= 0)])
         if missing.size > limit:
             missing = self._missing(mid)
-        batch = _motion_at(self.problem, self.record, self.times[missing])
+        batch = yield from _motion_at(self.problem, self.record, self.times[missing])
         for name in ("x", "y", "vx", "vy"):
             getattr(self, name)[:, missing] = getattr(batch, name)
         self.have[missing] = True
@@ -509,10 +569,14 @@ class _RoundMotion:
         mask[wanted] = True
         return np.flatnonzero(mask & ~self.have)
 
-    def benches(self, geometry: BenchGeometry, rows: np.ndarray) -> _Benches:
-        """Bench data at the (computed) slots ``rows``."""
+    def benches(self, geometry: BenchGeometry, rows: np.ndarray, needed: np.ndarray) -> _Benches:
+        """Bench data at the (computed) slots ``rows``, of the benches ``needed`` there.
+
+        ``needed`` are flat indices (:meth:`_Benches.index`, slot = position in
+        ``rows``); the other benches get only what the per-time scales need.
+        """
         x, y, vx, vy = self.x[:, rows], self.y[:, rows], self.vx[:, rows], self.vy[:, rows]
-        return _bench_data(self.times[rows], x, y, vx, vy, geometry)
+        return _bench_data(self.times[rows], x, y, vx, vy, geometry, needed)
 
 
 def _checked_motion(times: np.ndarray, state, geometry: BenchGeometry) -> _MotionBatch:
@@ -532,31 +596,52 @@ def _checked_motion(times: np.ndarray, state, geometry: BenchGeometry) -> _Motio
     return _MotionBatch(times, *arrays)
 
 
-def _bench_data(times, x, y, vx, vy, geometry: BenchGeometry) -> _Benches:
-    """Centres, axes, radii and velocities of every bench from the handles' (n_handles, n_times)."""
+def _bench_data(times, x, y, vx, vy, geometry: BenchGeometry, needed=None) -> _Benches:
+    """Centres, axes, radii and velocities of the benches from the handles' (n_handles, n_times).
+
+    With ``needed`` (flat indices, see :meth:`_Benches.index`) the centres,
+    radii and centre velocities are computed only there (elsewhere the arrays
+    hold no values); the axes and angular velocities of all benches are always
+    computed, as the largest angular velocity and handle speed of each time are.
+    """
     dx, dy = x[:-1] - x[1:], y[:-1] - y[1:]
     d = np.hypot(dx, dy)
     ux, uy = dx / d, dy / d
-    half_u = 0.5 * d + geometry.hole_offset
     omega = (ux * (vy[:-1] - vy[1:]) - uy * (vx[:-1] - vx[1:])) / d
-    vcx, vcy = 0.5 * (vx[:-1] + vx[1:]), 0.5 * (vy[:-1] + vy[1:])
-    return _Benches(
-        times=times,
-        cx=(0.5 * (x[:-1] + x[1:])).ravel(),
-        cy=(0.5 * (y[:-1] + y[1:])).ravel(),
-        ux=ux.ravel(),
-        uy=uy.ravel(),
-        half_u=half_u.ravel(),
-        rho=np.hypot(half_u, 0.5 * geometry.width).ravel(),
-        vcx=vcx.ravel(),
-        vcy=vcy.ravel(),
-        speed=np.hypot(vcx, vcy).ravel(),
-        omega=omega.ravel(),
-        hx=x,
-        hy=y,
-        floor=_RATE_FLOOR * np.max(np.hypot(vx, vy), axis=0),
-        turn=np.max(np.abs(omega), axis=0),
-    )
+    scales = {
+        "times": times,
+        "ux": ux.ravel(),
+        "uy": uy.ravel(),
+        "omega": omega.ravel(),
+        "hx": x,
+        "hy": y,
+        "floor": _RATE_FLOOR * np.max(np.hypot(vx, vy), axis=0),
+        "turn": np.max(np.abs(omega), axis=0),
+    }
+    if needed is None:
+        vcx, vcy = 0.5 * (vx[:-1] + vx[1:]), 0.5 * (vy[:-1] + vy[1:])
+        half_u = 0.5 * d + geometry.hole_offset
+        return _Benches(
+            cx=(0.5 * (x[:-1] + x[1:])).ravel(),
+            cy=(0.5 * (y[:-1] + y[1:])).ravel(),
+            half_u=half_u.ravel(),
+            rho=np.hypot(half_u, 0.5 * geometry.width).ravel(),
+            vcx=vcx.ravel(),
+            vcy=vcy.ravel(),
+            speed=np.hypot(vcx, vcy).ravel(),
+            **scales,
+        )
+    # the same arithmetic, at the needed benches only
+    bench, slot = np.divmod(needed, times.size)
+    fields = {name: np.empty(d.size) for name in ("cx", "cy", "half_u", "rho", "vcx", "vcy")}
+    fields["speed"] = np.empty(d.size)
+    for name, a in (("cx", x), ("cy", y), ("vcx", vx), ("vcy", vy)):
+        fields[name][needed] = 0.5 * (a[bench, slot] + a[bench + 1, slot])
+    half_u = 0.5 * d[bench, slot] + geometry.hole_offset
+    fields["half_u"][needed] = half_u
+    fields["rho"][needed] = np.hypot(half_u, 0.5 * geometry.width)
+    fields["speed"][needed] = np.hypot(fields["vcx"][needed], fields["vcy"][needed])
+    return _Benches(**fields, **scales)
 
 
 _ENDS = ("low", "circle", "speed", "relative", "rigid", "floor", "turn")
@@ -642,16 +727,15 @@ class _Open:
 class _Problem:
     """What one search attempt works with and never changes."""
 
-    motion: Motion
     geometry: BenchGeometry
     settings: CertificateSettings
     first: np.ndarray  # bench i of every non-adjacent pair (i, j), j >= i + 2
     second: np.ndarray  # bench j
 
     @staticmethod
-    def make(motion: Motion, geometry: BenchGeometry, settings: CertificateSettings) -> _Problem:
+    def make(geometry: BenchGeometry, settings: CertificateSettings) -> _Problem:
         first, second = np.triu_indices(geometry.n_benches, k=2)
-        return _Problem(motion, geometry, settings, first, second)
+        return _Problem(geometry, settings, first, second)
 
 
 @dataclass
@@ -719,9 +803,11 @@ class _RateAlarmError(RuntimeError):
 # --------------------------------------------------------------------------- #
 # lower bounds at one time
 # --------------------------------------------------------------------------- #
-def _motion_at(problem: _Problem, record: _Record, times: np.ndarray) -> _MotionBatch:
+def _motion_at(problem: _Problem, record: _Record, times: np.ndarray) -> _Steps[_MotionBatch]:
+    """The motion at ``times``: asked of whoever runs the search (see :data:`_Steps`)."""
     record.n_calls += 1
-    return _checked_motion(times, problem.motion(times), problem.geometry)
+    state = yield times
+    return _checked_motion(times, state, problem.geometry)
 
 
 def _evaluate(
@@ -1038,17 +1124,17 @@ def _check_midpoint(
 # --------------------------------------------------------------------------- #
 # the initial grid and the refinement rounds
 # --------------------------------------------------------------------------- #
-def _initial(problem: _Problem, record: _Record, t_start: float, t_end: float) -> _Open:
+def _initial(problem: _Problem, record: _Record, t_start: float, t_end: float) -> _Steps[_Open]:
     """Evaluate all pairs on the initial grid; return the open (pair, interval) items.
 
     The grid is processed ``_CHUNK`` times at a time, to keep the arrays over
-    all pairs small.
+    all pairs small, up to the chunk in which a first contact is proven.
     """
     settings = problem.settings
     n = max(1, math.ceil((t_end - t_start) / settings.grid_step))
     times = t_start + (t_end - t_start) * (np.arange(n + 1) / n)
     times[-1] = t_end
-    benches = _motion_at(problem, record, times).benches(problem.geometry)
+    benches = (yield from _motion_at(problem, record, times)).benches(problem.geometry)
     # a pair with a circle bound above ``far`` at both ends of a grid interval is certified
     # by the speed rate, R_h <= (1 + mu) 2 v_max + mu eta, if far > R_h h / 2 (plus a
     # 20 % allowance): it does not need the direction-based rates
@@ -1080,6 +1166,11 @@ def _initial(problem: _Problem, record: _Record, t_start: float, t_end: float) -
         )
         opened.append(items.take(_settle(settings, record, items)))
         previous = ends.take(slice(cut, None))
+        if record.found_contact:
+            # all that is left starts after the contact: what it would find and record is
+            # dropped by the search and the result (its evaluations are counted, as done)
+            record.n_evaluations += n_pairs * (n - int(slots[-1]))
+            break
     return _release(settings, record, _Open.concat(opened))
 
 
@@ -1110,7 +1201,7 @@ def _round_times(starts, ends, depth, levels):
     return table, slots, table[computed]
 
 
-def _round(problem: _Problem, record: _Record, items: _Open) -> _Open:
+def _round(problem: _Problem, record: _Record, items: _Open) -> _Steps[_Open]:
     """Bisect the open items up to ``levels_per_round`` times; return those left open.
 
     Within the round an item's interval is given by round-local indices into
@@ -1135,7 +1226,7 @@ def _round(problem: _Problem, record: _Record, items: _Open) -> _Open:
             state = state.take(go)
         if state.pair.size == 0:
             break
-        motion.prepare(state, slots, settings.motion_batch)
+        yield from motion.prepare(state, slots, settings.motion_batch)
         state = _bisect(problem, record, motion, table, slots, state)
     parked.append(state)
     done = _Bisection.concat(parked)
@@ -1164,8 +1255,14 @@ def _bisect(
     used = np.zeros(motion.times.size, dtype=bool)
     used[wanted] = True
     slot = (np.cumsum(used) - 1)[wanted]
-    benches = motion.benches(problem.geometry, np.flatnonzero(used))
-    ia, ib = benches.index(problem.first[pair], slot), benches.index(problem.second[pair], slot)
+    rows = np.flatnonzero(used)
+    ia, ib = (
+        _flat(problem.first[pair], slot, rows.size),
+        _flat(problem.second[pair], slot, rows.size),
+    )
+    needed = np.zeros(problem.geometry.n_benches * rows.size, dtype=bool)
+    needed[ia] = needed[ib] = True
+    benches = motion.benches(problem.geometry, rows, np.flatnonzero(needed))
     at = _evaluate(problem, record, benches, pair, slot, ia, ib)
     t_lo, t_mid, t_hi = table[parent, lo], table[parent, mid], table[parent, hi]
     _check_midpoint(problem.settings, record, state.a, state.b, t_hi - t_lo, at)
@@ -1216,6 +1313,107 @@ def certify(
     RuntimeError
         If the data contradict the rate assumption (see the module docstring).
     """
+    steps = _certify_steps(dragon, t_start, t_end, settings)
+    state = None
+    while True:
+        try:
+            times = steps.send(state)
+        except StopIteration as finished:
+            return finished.value
+        state = motion(times)
+
+
+def certify_many(
+    motions: Sequence[Motion],
+    dragon: BenchGeometry,
+    intervals: Sequence[tuple[float, float]],
+    settings: CertificateSettings = CertificateSettings(),  # noqa: B008 (frozen, immutable)
+    report: Callable[[int, Certificate], None] | None = None,
+) -> list[Certificate]:
+    """:func:`certify` of several motions side by side, sharing the motion calls.
+
+    Certificate ``k`` is ``certify(motions[k], dragon, *intervals[k], settings)``,
+    the same in every field but ``seconds`` (the time from the start of this
+    call to the end of that search). The searches advance together: at every
+    step the motions all of them need are computed at once, those of several
+    :class:`SpiralMotion` in one pass (:meth:`SpiralMotion.many`, bit for bit
+    the values of separate calls), any other motion by its own call. A motion
+    call costs much more per call than per time, so this is several times
+    faster than the searches one by one.
+
+    Parameters
+    ----------
+    motions : sequence of Motion
+        One motion per search.
+    dragon : BenchGeometry
+        The benches, shared by all the searches.
+    intervals : sequence of (float, float)
+        ``(t_start, t_end)`` of each search (s).
+    settings : CertificateSettings, optional
+        Shared by all the searches.
+    report : callable, optional
+        Called as ``report(k, certificate)`` when search ``k`` ends (for progress).
+
+    Returns
+    -------
+    list of Certificate
+        In the order of ``motions``.
+
+    Raises
+    ------
+    ValueError, RuntimeError
+        As :func:`certify`, for the first search that raises; also if
+        ``motions`` and ``intervals`` differ in length.
+    """
+    if len(motions) != len(intervals):
+        raise ValueError(
+            f"intervals must have one (t_start, t_end) per motion: got {len(intervals)} "
+            f"for {len(motions)} motions"
+        )
+    searches = {
+        k: _certify_steps(dragon, t_start, t_end, settings)
+        for k, (t_start, t_end) in enumerate(intervals)
+    }
+    results: list[Certificate | None] = [None] * len(searches)
+    states: dict[int, tuple | None] = dict.fromkeys(searches)
+    while searches:
+        wanted = {}
+        for k, steps in list(searches.items()):
+            try:
+                wanted[k] = steps.send(states[k])
+            except StopIteration as finished:
+                results[k] = finished.value
+                del searches[k]
+                if report is not None:
+                    report(k, finished.value)
+        if wanted:
+            states = _motions_at({k: (motions[k], times) for k, times in wanted.items()})
+    return results
+
+
+def _motions_at(requests: dict[int, tuple[Motion, np.ndarray]]) -> dict[int, tuple]:
+    """Each request's ``motion(times)``, the spiral motions together (:meth:`SpiralMotion.many`)."""
+    spirals = [k for k, (motion, _) in requests.items() if isinstance(motion, SpiralMotion)]
+    states = dict(
+        zip(
+            spirals,
+            SpiralMotion.many([requests[k][0] for k in spirals], [requests[k][1] for k in spirals]),
+            strict=True,
+        )
+    )
+    for k, (motion, times) in requests.items():
+        if k not in states:
+            states[k] = motion(times)
+    return states
+
+
+def _certify_steps(
+    dragon: BenchGeometry, t_start: float, t_end: float, settings: CertificateSettings
+) -> _Steps[Certificate]:
+    """The search of :func:`certify`, with its retries after a rate alarm, step by step.
+
+    The arguments are checked when the first step is asked for.
+    """
     t_start = require_number("t_start", t_start, unit="s")
     t_end = require_number("t_end", t_end, low=t_start, unit="s")
     if not isinstance(settings, CertificateSettings):
@@ -1223,10 +1421,10 @@ def certify(
     clock = time.perf_counter()
     spent_calls = spent_evaluations = 0  # the work of abandoned attempts
     for attempt in range(_RETRIES + 1):
-        problem = _Problem.make(motion, dragon, settings)
+        problem = _Problem.make(dragon, settings)
         record = _Record()
         try:
-            items = _search(problem, record, t_start, t_end)
+            items = yield from _search(problem, record, t_start, t_end)
         except _RateAlarmError as alarm:
             spent_calls += record.n_calls
             spent_evaluations += record.n_evaluations
@@ -1244,15 +1442,15 @@ def certify(
             continue
         record.n_calls += spent_calls
         record.n_evaluations += spent_evaluations
-        result = _result(problem, record, items, t_start, t_end, clock)
+        result = yield from _result(problem, record, items, t_start, t_end, clock)
         return dataclasses.replace(result, grid_step=settings.grid_step, max_turn=settings.max_turn)
     raise AssertionError("unreachable")
 
 
-def _search(problem: _Problem, record: _Record, t_start: float, t_end: float) -> _Open:
+def _search(problem: _Problem, record: _Record, t_start: float, t_end: float) -> _Steps[_Open]:
     """The initial grid, then rounds until the first contact is bracketed or nothing is open."""
     time_tol, locate = problem.settings.time_tol, problem.settings.locate
-    items = _initial(problem, record, t_start, t_end)
+    items = yield from _initial(problem, record, t_start, t_end)
     while True:
         items = items.take(np.flatnonzero(items.t_a < record.contact_time))
         if items.pair.size == 0:
@@ -1263,12 +1461,12 @@ def _search(problem: _Problem, record: _Record, t_start: float, t_end: float) ->
         earliest = float(np.min((items.t_b - items.t_a)[items.t_a == t_lo]))
         if earliest <= max(1e-3 * time_tol, 8 * np.spacing(max(abs(t_lo), 1.0))):
             return items  # touching within the tolerance, no overlap proven: a contact
-        items = _round(problem, record, items)
+        items = yield from _round(problem, record, items)
 
 
 def _result(
     problem: _Problem, record: _Record, items: _Open, t_start: float, t_end: float, clock: float
-) -> Certificate:
+) -> _Steps[Certificate]:
     tol = problem.settings.time_tol if problem.settings.locate else math.inf
     contact = items.pair.size > 0 or record.contact_time <= t_start
     t_lo = t_hi = pair = corner = edge = gap_lo = gap_hi = None
@@ -1279,7 +1477,7 @@ def _result(
             k = int(np.argmin(items.t_a))
             t_hi, p = float(items.t_b[k]), int(items.pair[k])
         pair = (int(problem.first[p]), int(problem.second[p]))
-        corner, edge, gap_lo, gap_hi = _witness(problem, record, pair, t_lo, t_hi)
+        corner, edge, gap_lo, gap_hi = yield from _witness(problem, record, pair, t_lo, t_hi)
     limit = t_lo if contact else t_end
     starts, bounds = (np.concatenate(v) for v in zip(*record.certified, strict=True))
     inside = bounds[starts < limit]
@@ -1306,10 +1504,10 @@ def _result(
     )
 
 
-def _witness(problem: _Problem, record: _Record, pair, t_lo: float, t_hi: float):
+def _witness(problem: _Problem, record: _Record, pair, t_lo: float, t_hi: float) -> _Steps[tuple]:
     """Corner and edge features, and exact gaps, of ``pair`` at t_lo and t_hi."""
     record.n_calls += 1
-    x, y, _, _ = problem.motion(np.array([t_lo, t_hi]))
+    x, y, _, _ = yield np.array([t_lo, t_hi])
     corners = bench_corners(np.asarray(x), np.asarray(y), problem.geometry)
     sd = signed_distance(corners[pair[0]], corners[pair[1]])
     k = 0 if sd.distance[0] >= 0 else 1

@@ -55,6 +55,7 @@ and ``thetadot_k < 0``.  A bench is rigid, so with ``u = p_k - p_{k+1}``:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -65,7 +66,9 @@ __all__ = [
     "finite_difference_speeds",
     "rigid_bench_speeds",
     "spiral_chain",
+    "spiral_chains",
     "spiral_points",
+    "spiral_states",
 ]
 
 _TWO_PI = 2.0 * math.pi
@@ -139,19 +142,66 @@ def arc_length_b(b: float, theta: np.ndarray) -> np.ndarray:
     return 0.5 * b * (th * np.sqrt(1.0 + th * th) + np.arcsinh(th))
 
 
-def _head_theta(b: float, s_target: np.ndarray) -> np.ndarray:
-    """Solve ``s(theta) = s_target`` (s_target > 0) by Newton's method."""
+class _Calls:
+    """The columns of one vectorised pass, grouped by the call they belong to.
+
+    :func:`spiral_chain` iterates until every time of its call has converged, so
+    the last digits of a time's result depend on the other times of the call.
+    When several calls are solved in one pass (:func:`spiral_chains`), every
+    group of columns stops iterating where its own call would have stopped, so
+    that each column gets the same bits as in a call of its own.
+
+    Parameters
+    ----------
+    sizes : sequence of int
+        Number of columns (times) of each call, each > 0, in column order.
+    """
+
+    def __init__(self, sizes: Sequence[int]) -> None:
+        self.sizes = np.asarray(sizes, dtype=np.int64)
+        self.starts = np.concatenate([[0], np.cumsum(self.sizes)[:-1]])
+        self.single = self.sizes.size <= 1
+        self.running = np.ones(self.sizes.size, dtype=bool)
+        self.columns: np.ndarray | None = None  # None: every column still iterates
+
+    def restart(self) -> _Calls:
+        """Every call iterates again (the start of a new iteration)."""
+        self.running[:] = True
+        self.columns = None
+        return self
+
+    def keep(self, new: np.ndarray, old: np.ndarray) -> np.ndarray:
+        """``new`` in the columns of the calls still iterating, ``old`` in the others."""
+        return new if self.columns is None else np.where(self.columns, new, old)
+
+    def stop(self, converged: np.ndarray) -> bool:
+        """End the calls whose columns have all converged; True when no call is left."""
+        if self.single:
+            return bool(converged.all())
+        self.running &= ~np.logical_and.reduceat(converged, self.starts)
+        if not self.running.any():
+            return True
+        self.columns = np.repeat(self.running, self.sizes)
+        return False
+
+
+def _head_theta(b, s_target: np.ndarray, calls: _Calls) -> np.ndarray:
+    """Solve ``s(theta) = s_target`` (s_target > 0) by Newton's method.
+
+    ``b`` is a number or one value per column; ``calls`` groups the columns.
+    """
     # s is increasing and convex (s'' = b theta / sqrt(1 + theta^2) >= 0), so Newton
     # started from an over-estimate decreases monotonically to the root.  Since
     # theta sqrt(1 + theta^2) >= theta^2 and asinh(theta) >= 0, s(theta) >= b theta^2 / 2,
     # hence sqrt(2 s / b) >= theta is such an over-estimate.
     th = np.sqrt(2.0 * s_target / b)
+    calls.restart()
     for _ in range(_MAX_NEWTON):
         q = np.sqrt(1.0 + th * th)
         f = 0.5 * b * (th * q + np.arcsinh(th)) - s_target
         step = f / (b * q)
-        th = th - step
-        if np.all(np.abs(step) <= _REL_STEP_TOL * th):
+        th = calls.keep(th - step, th)
+        if calls.stop(np.abs(step) <= _REL_STEP_TOL * th):
             break
     return th
 
@@ -226,10 +276,13 @@ def _first_root_beyond_pi(b: float, r1: float, d: float) -> float:
     return x
 
 
-def _next_delta(b: float, theta1: np.ndarray, theta1_lo: np.ndarray, d: float) -> np.ndarray:
+def _next_delta(
+    b, theta1: np.ndarray, theta1_lo: np.ndarray, d: float, calls: _Calls
+) -> np.ndarray:
     """Nearest Delta > 0 with |p(theta1 + Delta) - p(theta1)| = d, vectorised.
 
-    ``theta1_lo`` is the low-order part of the polar angle (see :func:`spiral_chain`).
+    ``theta1_lo`` is the low-order part of the polar angle (see :func:`spiral_chain`);
+    ``b`` is a number or one value per column, ``calls`` groups the columns.
     """
     r1 = b * theta1 + b * theta1_lo
     d2 = d * d
@@ -257,6 +310,7 @@ def _next_delta(b: float, theta1: np.ndarray, theta1_lo: np.ndarray, d: float) -
     two_b = 2.0 * b
     four_b_r1 = 4.0 * b * r1
     four_r1 = 4.0 * r1
+    calls.restart()
     for _ in range(_MAX_NEWTON):
         half = 0.5 * delta
         sh = np.sin(half)
@@ -273,14 +327,16 @@ def _next_delta(b: float, theta1: np.ndarray, theta1_lo: np.ndarray, d: float) -
         if bad.any():
             new = np.where(bad, 0.5 * (lo + hi), new)
         step = new - delta
-        delta = new
+        delta = calls.keep(new, delta)
         converged = np.abs(step) <= _REL_STEP_TOL * (theta1 + delta)
-        if converged.all() or (not all_regular and (converged | ~regular).all()):
+        if not all_regular:  # the roots beyond pi are found below
+            converged |= ~regular
+        if calls.stop(converged):
             break
     if not all_regular:
-        idx = np.flatnonzero(~regular)
-        for i in idx:  # rare: handle within about d/2 of the centre
-            delta[i] = _first_root_beyond_pi(b, float(r1[i]), d)
+        b = np.broadcast_to(b, r1.shape)
+        for i in np.flatnonzero(~regular):  # rare: handle within about d/2 of the centre
+            delta[i] = _first_root_beyond_pi(float(b[i]), float(r1[i]), d)
     return delta
 
 
@@ -321,23 +377,137 @@ def spiral_chain(
     ValueError
         If any argument is outside its allowed range (the message names it).
     """
-    p = require_positive("pitch", pitch)
-    v = require_positive("head_speed", head_speed)
-    th_s = require_positive("theta_start", theta_start)
-    d = _check_link_lengths(link_lengths)
-    b = p / _TWO_PI
-    s_start = 0.5 * b * (th_s * math.sqrt(1.0 + th_s * th_s) + math.asinh(th_s))
-    t = _check_times(times, s_start, v)
+    return spiral_chains([pitch], link_lengths, [times], [head_speed], [theta_start])[0]
 
-    out = np.empty((d.size + 1, t.size))
-    hi = _head_theta(b, s_start - v * t)
+
+def spiral_chains(
+    pitches: Sequence[float],
+    link_lengths: np.ndarray,
+    times: Sequence[np.ndarray],
+    head_speeds: Sequence[float],
+    theta_starts: Sequence[float],
+) -> list[np.ndarray]:
+    """:func:`spiral_chain` for several calls at once, in one vectorised pass.
+
+    Call ``k`` is ``spiral_chain(pitches[k], link_lengths, times[k], head_speeds[k],
+    theta_starts[k])``, and its result is that call's, bit for bit: the Newton
+    iterations of each call's times stop where they would in a call of its own.
+    One pass costs about as much as one call with all the times, which is far
+    less than the calls one by one when each has few times (the per-link work
+    of a call does not depend on its number of times).
+
+    Parameters
+    ----------
+    pitches, times, head_speeds, theta_starts : sequence
+        One entry per call, all of the same length; each as in :func:`spiral_chain`.
+    link_lengths : array_like, shape (n_links,)
+        As in :func:`spiral_chain`, the same for every call.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        The result of each call, shape ``(n_links + 1, len(times[k]))``.
+
+    Raises
+    ------
+    ValueError
+        If any argument is outside its allowed range (the message names it), or
+        the sequences differ in length.
+    """
+    theta, _, _, columns = _solve_calls(pitches, link_lengths, times, head_speeds, theta_starts)
+    return [_columns(theta, k) for k in columns]
+
+
+def spiral_states(
+    pitches: Sequence[float],
+    link_lengths: np.ndarray,
+    times: Sequence[np.ndarray],
+    head_speeds: Sequence[float],
+    theta_starts: Sequence[float],
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Positions and velocities of all handles for several calls, in one vectorised pass.
+
+    The arguments are those of :func:`spiral_chains`. For call ``k``, with
+    ``theta`` its :func:`spiral_chain`, the positions are
+    ``spiral_points(pitches[k], theta)`` and the velocities the speeds
+    ``rigid_bench_speeds(pitches[k], theta, head_speeds[k])`` times the unit
+    tangent dp/dtheta / |dp/dtheta|, dp/dtheta = b (cos t - t sin t, sin t + t cos t),
+    in the direction of decreasing theta, except behind a link whose rigidity
+    condition thetadot_k (T_k . u) = thetadot_{k+1} (T_{k+1} . u) has factors
+    T_k . u and T_{k+1} . u of opposite signs: there thetadot changes sign (the
+    handle behind briefly moves outwards). Every value is the one of these
+    functions called for that call alone, bit for bit.
+
+    Returns
+    -------
+    list of tuple of numpy.ndarray
+        ``(x, y, vx, vy)`` of each call, each of shape ``(n_links + 1, len(times[k]))``,
+        in m and m/s.
+
+    Raises
+    ------
+    ValueError
+        As :func:`spiral_chains`.
+    """
+    theta, b, v, columns = _solve_calls(pitches, link_lengths, times, head_speeds, theta_starts)
+    state = _handle_state(b, v, theta)
+    return [tuple(_columns(a, k) for a in state) for k in columns]
+
+
+def _solve_calls(pitches, link_lengths, times, head_speeds, theta_starts):
+    """Check the calls and solve their chains in one pass.
+
+    Returns the polar angles of all the calls' times as columns of one array,
+    b and the head speed (numbers for one call, else one value per column) and
+    the columns of each call (a slice, or None for a call without times).
+    """
+    if not len(pitches) == len(times) == len(head_speeds) == len(theta_starts):
+        raise ValueError(
+            "pitches, times, head_speeds and theta_starts must have one entry per call, got "
+            f"{len(pitches)}, {len(times)}, {len(head_speeds)} and {len(theta_starts)}"
+        )
+    starts = []
+    for pitch, head_speed, theta_start in zip(pitches, head_speeds, theta_starts, strict=True):
+        b = require_positive("pitch", pitch) / _TWO_PI
+        v = require_positive("head_speed", head_speed)
+        th_s = require_positive("theta_start", theta_start)
+        starts.append((b, v, 0.5 * b * (th_s * math.sqrt(1.0 + th_s * th_s) + math.asinh(th_s))))
+    d = _check_link_lengths(link_lengths)
+    checked = [_check_times(t, s, v) for t, (_, v, s) in zip(times, starts, strict=True)]
+    busy = [k for k, t in enumerate(checked) if t.size]
+    sizes = [checked[k].size for k in busy]
+    if len(busy) == 1:  # one call: b and v are numbers, as in a call of its own
+        b, v = starts[busy[0]][:2]
+    else:
+        b = np.repeat([starts[k][0] for k in busy], sizes).reshape(-1)
+        v = np.repeat([starts[k][1] for k in busy], sizes).reshape(-1)
+    target = [starts[k][2] - starts[k][1] * checked[k] for k in busy]
+    theta = _chain(b, np.concatenate(target) if busy else np.empty(0), d, _Calls(sizes))
+    columns: list[slice | None] = [None] * len(checked)
+    ends = np.cumsum(sizes)
+    for k, end, size in zip(busy, ends, sizes, strict=True):
+        columns[k] = slice(int(end) - size, int(end))
+    return theta, b, v, columns
+
+
+def _columns(a: np.ndarray, k: slice | None) -> np.ndarray:
+    """Columns ``k`` of ``a`` as an array of their own (no columns: none)."""
+    if k is None:
+        return np.empty((a.shape[0], 0))
+    return a if k.stop - k.start == a.shape[1] else np.ascontiguousarray(a[:, k])
+
+
+def _chain(b, s_target: np.ndarray, d: np.ndarray, calls: _Calls) -> np.ndarray:
+    """The polar angles of all handles for the head's arc lengths ``s_target`` (one per column)."""
+    out = np.empty((d.size + 1, s_target.size))
+    hi = _head_theta(b, s_target, calls)
     out[0] = hi
     # theta_k is carried as an unevaluated sum hi + lo (compensated summation), so the
     # rounding of theta_k + Delta_k does not accumulate along the 200+ links: each
     # returned theta is within about half an ulp of the exact chain.
     lo = np.zeros_like(hi)
     for k in range(d.size):
-        delta = _next_delta(b, hi, lo, float(d[k]))
+        delta = _next_delta(b, hi, lo, float(d[k]), calls)
         s_new = hi + delta  # TwoSum(hi, delta)
         bv = s_new - hi
         lo = lo + ((hi - (s_new - bv)) + (delta - bv))
@@ -401,15 +571,34 @@ def rigid_bench_speeds(pitch: float, theta: np.ndarray, head_speed: float) -> np
     th = _check_theta(theta)
     b = p / _TWO_PI
     c, s = np.cos(th), np.sin(th)
-    x, y = b * th * c, b * th * s
+    r = b * th
+    x, y = r * c, r * s
     tx, ty = b * (c - th * s), b * (s + th * c)  # dp/dtheta
-    ux, uy = x[:-1] - x[1:], y[:-1] - y[1:]  # p_k - p_{k+1}
+    return _rigid_speeds(b, v, th, tx, ty, x[:-1] - x[1:], y[:-1] - y[1:])
+
+
+def _rigid_speeds(b, v, th, tx, ty, ux, uy) -> np.ndarray:
+    """The rigid-bench rule: speeds from the tangents dp/dtheta and u = p_k - p_{k+1}."""
     ratio = (tx[:-1] * ux + ty[:-1] * uy) / (tx[1:] * ux + ty[1:] * uy)
     tnorm = b * np.sqrt(1.0 + th * th)
     thetadot = np.empty_like(th)
     thetadot[0] = -v / tnorm[0]
     thetadot[1:] = thetadot[0] * np.cumprod(ratio, axis=0)
     return np.abs(thetadot) * tnorm
+
+
+def _handle_state(b, v, th: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Positions and velocities (see :func:`spiral_states`); b and v numbers or per column."""
+    c, s = np.cos(th), np.sin(th)
+    r = b * th
+    x, y = r * c, r * s
+    tx, ty = c - th * s, s + th * c  # dp/dtheta divided by b
+    ux, uy = x[:-1] - x[1:], y[:-1] - y[1:]
+    speed = _rigid_speeds(b, v, th, b * tx, b * ty, ux, uy)
+    flip = np.sign((tx[:-1] * ux + ty[:-1] * uy) * (tx[1:] * ux + ty[1:] * uy))
+    sign = np.concatenate([np.ones_like(th[:1]), np.cumprod(flip, axis=0)])
+    scale = -sign * speed / np.hypot(tx, ty)  # the head moves towards smaller theta
+    return x, y, scale * tx, scale * ty
 
 
 def finite_difference_speeds(

@@ -16,17 +16,28 @@ Three methods, each checking the others:
 * the certificate at p* + 1e-6 m (no contact) and p* - 1e-6 m (contact), and,
   on request (``bisect=True``, always in the tests), an **independent
   bisection** on the pitch with the certificate alone.
+
+The certificates of different pitches are independent, so they are computed
+together (:func:`solvers.independent.certificate.certify_many`, which shares
+the reference solver's calls among them) and shared between this process and
+``workers - 1`` worker processes. The bisection's pitches are computed in
+advance, with the certificates at p* +- 1e-6 m: those it visits if the NLP is
+right (:func:`bisection_midpoints`), and, while the NLP is solved, the first
+ones, foreseeable from the sweep alone (:func:`_foreseeable`). That decides
+only what is computed when: the bisection then runs on the certificates'
+answers alone, and a pitch it visits that was not foreseen is certified when it
+is reached, so its bracket is the one of a bisection from scratch.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 import multiprocessing as mp
 import os
 import time
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,7 +61,11 @@ AGREEMENT_TOL = 1e-6
 """Largest accepted |p_NLP - p_bisection| (m)."""
 
 WORKERS = min(2, os.cpu_count() or 1)
-"""Processes for the sweep: the certificates of different pitches are independent."""
+"""Processes (this one included) that certify pitches: the certificates of different
+pitches are independent."""
+
+CERTIFICATE_SETTINGS = cert.CertificateSettings(locate=False)
+"""A proven contact ends the search (where exactly is not needed here)."""
 
 GRAZING_SETTINGS = IpoptSettings(tol=1e-12, constr_viol_tol=1e-12, residual_tol=1e-10)
 
@@ -125,11 +140,138 @@ def examine(
     dragon: Dragon = CONTEST_DRAGON,
 ) -> Approach:
     """Certify the approach at ``pitch``: contact or not, nearest miss."""
-    t_end = approach_end(pitch, radius, start_turn, head_speed)
-    motion = cert.spiral_motion(pitch, head_speed, 2 * math.pi * start_turn, dragon)
-    # locate=False: a proven contact ends the search (where exactly is not needed here)
-    settings = cert.CertificateSettings(locate=False)
-    return Approach(pitch, t_end, cert.certify(motion, dragon, 0.0, t_end, settings))
+    return examine_many([pitch], radius, start_turn, head_speed, dragon)[0]
+
+
+def examine_many(
+    pitches: Sequence[float],
+    radius: float = 4.5,
+    start_turn: float = 16.0,
+    head_speed: float = 1.0,
+    dragon: Dragon = CONTEST_DRAGON,
+    report: Callable[[Approach], None] | None = None,
+    pool: CertifyingPool | None = None,
+    costs: Sequence[float] | None = None,
+    busy: float = 0.0,
+) -> list[Approach]:
+    """:func:`examine` every pitch, all together, in the order given.
+
+    The certificates are computed side by side (:func:`certify_many`), shared
+    between this process and the workers of ``pool`` (:func:`certifying_pool`;
+    None: all here) by their estimated ``costs`` (default: alternately; in
+    seconds, as :func:`_cost`, if the workers are still ``busy`` that long).
+    ``report`` is called with each result as it is ready: this process's as
+    each ends, a worker's when its share is done.
+    """
+    pitches = [float(p) for p in pitches]
+    parts = 1 + (pool.size if pool is not None else 0)
+    costs = list(costs) if costs is not None else [1.0] * len(pitches)
+    here, *elsewhere = _shares(costs, parts, busy)
+    later = [
+        (
+            share,
+            examine_later(
+                [pitches[k] for k in share], radius, start_turn, head_speed, dragon, pool
+            ),
+        )
+        for share in elsewhere
+        if share
+    ]
+    results: list[Approach | None] = [None] * len(pitches)
+
+    def done(k: int, approach: Approach) -> None:
+        results[k] = approach
+        if report is not None:
+            report(approach)
+
+    mine = [pitches[k] for k in here]
+    motions, intervals = _jobs(mine, radius, start_turn, head_speed, dragon)
+    cert.certify_many(
+        motions,
+        dragon,
+        intervals,
+        CERTIFICATE_SETTINGS,
+        report=lambda k, c: done(here[k], Approach(mine[k], intervals[k][1], c)),
+    )
+    for share, wait in later:
+        for k, approach in zip(share, wait(), strict=True):
+            done(k, approach)
+    return results
+
+
+def examine_later(
+    pitches: Sequence[float],
+    radius: float,
+    start_turn: float,
+    head_speed: float,
+    dragon: Dragon,
+    pool: CertifyingPool,
+) -> Callable[[], list[Approach]]:
+    """Start certifying ``pitches`` (side by side) in a worker of ``pool``.
+
+    Returns a function that waits for their approaches, in the order given.
+    """
+    pitches = [float(p) for p in pitches]
+    motions, intervals = _jobs(pitches, radius, start_turn, head_speed, dragon)
+    future = pool.executor.submit(
+        cert.certify_many, motions, dragon, intervals, CERTIFICATE_SETTINGS
+    )
+
+    def wait() -> list[Approach]:
+        found = future.result()
+        return [Approach(p, t, c) for p, (_, t), c in zip(pitches, intervals, found, strict=True)]
+
+    return wait
+
+
+def _jobs(
+    pitches: list[float], radius: float, start_turn: float, head_speed: float, dragon: Dragon
+) -> tuple[list[cert.SpiralMotion], list[tuple[float, float]]]:
+    """The motions and the time intervals (the whole approach) of the pitches' certificates."""
+    theta_start = 2 * math.pi * start_turn
+    motions = [cert.spiral_motion(p, head_speed, theta_start, dragon) for p in pitches]
+    return motions, [(0.0, approach_end(p, radius, start_turn, head_speed)) for p in pitches]
+
+
+def _shares(costs: list[float], parts: int, busy: float = 0.0) -> list[list[int]]:
+    """Indices of ``parts`` shares balanced by cost (largest first, to the least loaded).
+
+    Equal costs go round the shares in turn, so that neighbouring pitches (of
+    similar cost) go to different processes. The first share is this process's;
+    the others (the workers') start with a load of ``busy``.
+    """
+    shares: list[list[int]] = [[] for _ in range(parts)]
+    load = [0.0] + [busy] * (parts - 1)
+    for k in sorted(range(len(costs)), key=lambda k: -costs[k]):  # stable: in order if equal
+        part = load.index(min(load))
+        shares[part].append(k)
+        load[part] += costs[k]
+    return [sorted(share) for share in shares]
+
+
+@dataclass(frozen=True)
+class CertifyingPool:
+    """Worker processes for :func:`examine_many` (see :func:`certifying_pool`)."""
+
+    executor: ProcessPoolExecutor
+    size: int
+
+
+@contextmanager
+def certifying_pool(workers: int) -> Iterator[CertifyingPool | None]:
+    """``workers - 1`` worker processes for :func:`examine_many` (None if ``workers`` <= 1).
+
+    They are started at once, so that their start overlaps the work of this
+    process, and serve every :func:`examine_many` in the block. A script that
+    uses them needs the ``if __name__ == "__main__":`` guard (spawned workers).
+    """
+    if workers <= 1:
+        yield None
+        return
+    with ProcessPoolExecutor(max_workers=workers - 1, mp_context=mp.get_context("spawn")) as pool:
+        for _ in range(workers - 1):
+            pool.submit(int)  # start the workers now
+        yield CertifyingPool(pool, workers - 1)
 
 
 def sweep(
@@ -141,33 +283,12 @@ def sweep(
     report: Callable[[Approach], None] | None = None,
     workers: int = WORKERS,
 ) -> list[Approach]:
-    """:func:`examine` every pitch, in ``workers`` processes, in the order given.
+    """:func:`examine` every pitch, in ``workers`` processes (this one included), in order.
 
     ``report`` is called with each result as it arrives (for a progress display).
     """
-    job = functools.partial(
-        _examine_pitch, radius=radius, start_turn=start_turn, head_speed=head_speed, dragon=dragon
-    )
-    pitches = [float(p) for p in pitches]
-    if workers <= 1 or len(pitches) < 2:
-        results = []
-        for pitch in pitches:
-            results.append(job(pitch))
-            if report is not None:
-                report(results[-1])
-        return results
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-        futures = {pool.submit(job, pitch): k for k, pitch in enumerate(pitches)}
-        results: list[Approach | None] = [None] * len(pitches)
-        for future in as_completed(futures):
-            results[futures[future]] = future.result()
-            if report is not None:
-                report(results[futures[future]])
-    return results
-
-
-def _examine_pitch(pitch: float, **kwargs) -> Approach:
-    return examine(pitch, **kwargs)
+    with certifying_pool(workers) as pool:
+        return examine_many(pitches, radius, start_turn, head_speed, dragon, report, pool)
 
 
 def feasible_islands(results: list[Approach]) -> tuple[int, list[tuple[float, float]]]:
@@ -215,6 +336,51 @@ def bisect_pitch(
     return low, high
 
 
+def bisection_midpoints(
+    low: float, high: float, guess: float, tol: float = BISECTION_TOL
+) -> list[float]:
+    """The pitches :func:`bisect_pitch` examines if exactly those above ``guess`` are feasible."""
+    visited = []
+    while high - low > tol:
+        middle = 0.5 * (low + high)
+        visited.append(middle)
+        if middle > guess:
+            high = middle
+        else:
+            low = middle
+    return visited
+
+
+def _foreseeable(results: list[Approach], first: int) -> list[float]:
+    """The bisection's pitches that do not depend on where in its bracket the answer is.
+
+    The sweep's nearest misses grow about linearly with the pitch: extrapolated
+    from the first two free pitches they give the answer to far better than a
+    sixty-fourth of the bracket, so :func:`bisect_pitch` visits the midpoints
+    farther than that from it. (A wrong guess only wastes work: the bisection
+    uses only the certificates' answers.)
+    """
+    if first + 1 >= len(results):
+        return []
+    (p1, g1), (p2, g2) = ((r.pitch, r.smallest_gap) for r in results[first : first + 2])
+    low, high = results[first - 1].pitch, p1
+    if not g2 > g1 > 0.0:
+        return []
+    guess = p1 - g1 * (p2 - p1) / (g2 - g1)
+    margin = (high - low) / 64
+    return [m for m in bisection_midpoints(low, high, guess) if abs(m - guess) > margin]
+
+
+def _cost(pitch: float, guess: float) -> float:
+    """Estimated seconds of the certificate at ``pitch`` if the smallest pitch is ``guess``.
+
+    A pitch just above the smallest one passes its pair at a tiny gap, which
+    the certificate resolves with about 1/sqrt(gap) more times; below it the
+    first contact ends the search early.
+    """
+    return 0.35 + (8e-4 / math.sqrt(pitch - guess) if pitch > guess else 0.0)
+
+
 def min_pitch(
     pitches: Sequence[float] = tuple(np.round(np.arange(0.30, 0.6001, 0.01), 2)),
     radius: float = 4.5,
@@ -229,9 +395,9 @@ def min_pitch(
 
     The NLP's answer is always confirmed by certificates at +- ``PITCH_TOL``;
     with ``bisect`` it is also compared with an independent bisection of the
-    sweep's bracket by the certificate alone (~15 more certificates). With
-    ``workers`` > 1 the sweep runs in that many processes (a script that calls
-    this then needs the ``if __name__ == "__main__":`` guard); 1 runs in-process.
+    sweep's bracket by the certificate alone (~15 more certificates). The
+    certificates are shared among ``workers`` processes, this one included
+    (see :func:`certifying_pool`); 1 runs all in this process.
 
     Raises
     ------
@@ -245,30 +411,43 @@ def min_pitch(
     started = time.perf_counter()
     for pitch in (pitches[0], pitches[-1]):
         approach_end(float(pitch), radius, start_turn, head_speed)
-    results = sweep(pitches, radius, start_turn, head_speed, dragon, report, workers)
-    first, islands = feasible_islands(results)
-    clock["sweep"] = time.perf_counter() - started
+    with certifying_pool(workers) as pool:
 
-    started = time.perf_counter()
-    grazing = _solve_grazing(results[first], radius, start_turn, head_speed, dragon)
-    clock["grazing NLP"] = time.perf_counter() - started
+        def examined(chosen: Sequence[float], **how) -> list[Approach]:
+            return examine_many(chosen, radius, start_turn, head_speed, dragon, pool=pool, **how)
 
-    started = time.perf_counter()
+        results = examined(pitches, report=report)
+        first, islands = feasible_islands(results)
+        clock["sweep"] = time.perf_counter() - started
 
-    def check(pitch: float) -> Approach:
-        return examine(pitch, radius, start_turn, head_speed, dragon)
+        started = time.perf_counter()
+        # while the NLP is solved, a worker certifies the bisection's first pitches
+        early = _foreseeable(results, first) if bisect and pool is not None else []
+        ahead = (
+            examine_later(early, radius, start_turn, head_speed, dragon, pool) if early else None
+        )
+        grazing = _solve_grazing(results[first], radius, start_turn, head_speed, dragon)
+        clock["grazing NLP"] = time.perf_counter() - started
 
-    bracket = None
-    if bisect:
-        bracket = bisect_pitch(results[first - 1].pitch, results[first].pitch, check)
-    above, below = sweep(
-        [grazing["pitch"] + PITCH_TOL, grazing["pitch"] - PITCH_TOL],
-        radius,
-        start_turn,
-        head_speed,
-        dragon,
-        workers=workers,
-    )
+        started = time.perf_counter()
+        low, high = results[first - 1].pitch, results[first].pitch
+        checks = [grazing["pitch"] + PITCH_TOL, grazing["pitch"] - PITCH_TOL]
+        if bisect:
+            checks += bisection_midpoints(low, high, grazing["pitch"])
+        rest = [p for p in checks if p not in early]
+        costs = [_cost(p, grazing["pitch"]) for p in rest]
+        busy = sum(_cost(p, grazing["pitch"]) for p in early) - clock["grazing NLP"]
+        certified = {a.pitch: a for a in examined(rest, costs=costs, busy=max(busy, 0.0))}
+        if ahead is not None:
+            certified.update((a.pitch, a) for a in ahead())
+
+        def check(pitch: float) -> Approach:
+            if pitch not in certified:  # not foreseen: the NLP's pitch is not the bisection's
+                certified[pitch] = examined([pitch])[0]
+            return certified[pitch]
+
+        bracket = bisect_pitch(low, high, check) if bisect else None
+        above, below = certified[checks[0]], certified[checks[1]]
     clock["certificates" + (" and bisection" if bisect else "")] = time.perf_counter() - started
     result = MinPitch(
         pitch=grazing["pitch"],
