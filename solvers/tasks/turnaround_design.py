@@ -75,6 +75,9 @@ DESIGN_STEP = np.array([1.0, 1.0, 0.5])
 ACCEPT_SLACK = 1e-3
 """A step is accepted while the scanned rho* exceeds the bound (A) or the base's (B) by less
 than this fraction; beyond, the loop returns to the base with the new peaks tracked."""
+NO_BOUND_RELAXATION = {"bound_relax_factor": 0.0}
+"""Ipopt relaxes bounds by 1e-8 (relative) by default, which let an exit on the disc's
+boundary end 2e-12 m outside it: the design keeps its bounds exactly."""
 FRONT_STEP = 0.05
 """Largest change of rho_bar between two solves of the front's continuation."""
 MIN_SCALE = 1e-3
@@ -390,7 +393,9 @@ def optimise_design(
         x0 = _guess(model, base_geometry, base, 2.0, list(peaks.values()), dragon, ())
         lbx, ubx, lbg, ubg = model.bounds()
         _trust_region(model, lbx, ubx, base, list(peaks.values()), scale)
-        solver = IpoptProblem(model.nlp, IpoptSettings(max_iter=150, tol=1e-12), "design")
+        solver = IpoptProblem(
+            model.nlp, IpoptSettings(max_iter=150, tol=1e-12, extra=NO_BOUND_RELAXATION), "design"
+        )
         try:
             bound = np.array([limit_ratio * (1 - BOUND_MARGIN)])
             solution = solver.solve(x0, bound, lbg, ubg, lbx, ubx)
