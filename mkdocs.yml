@@ -54,6 +54,7 @@ nav:
       - 3. The smallest pitch: 03-min-pitch.md
       - 4. Turning around: 04-turnaround.md
       - 5. The speed limit: 05-speed-limit.md
+      - 6. Designing the turnaround: 06-designing-the-turnaround.md
   - Your own variant: your-own-variant.md
   - Studies: studies.md
   - The result files (JSON schema): json-schema.md
