@@ -215,7 +215,9 @@ class _Gaps:
 
 
 @dataclass(frozen=True)
-class _Jump:
+class Jump:
+    """A handle's path parameter jumping by ``size`` (m) near ``time`` (s): a fold of the chain."""
+
     handle: int
     time: float
     size: float
@@ -474,7 +476,7 @@ def _scan(curve, links, dragon, times, u, x, y, rate, seconds) -> dict:
     }
     clock = time.perf_counter()
     try:
-        jump = _find_jump(curve, links, times, u, rate)
+        jump = find_jump(curve, links, times, u, rate)
     except RuntimeError as error:
         found["irregular_reason"] = f"the chain solver failed: {error}"
         return found
@@ -529,7 +531,7 @@ def _certificate(curve, links, dragon, window) -> dict:
 # --------------------------------------------------------------------------- #
 # regularity: jumps of the nearest root
 # --------------------------------------------------------------------------- #
-def _find_jump(curve, links, times, u, rate) -> _Jump | None:
+def find_jump(curve, links, times, u, rate) -> Jump | None:
     """The first confirmed jump of a handle's path parameter between samples, if any.
 
     A suspect is an interval whose secant speed is far above the sampled speeds
@@ -551,8 +553,8 @@ def _find_jump(curve, links, times, u, rate) -> _Jump | None:
     return None
 
 
-def _bisect_jump(curve, links, handle: int, lo: float, hi: float) -> _Jump | None:
-    """Bisect a suspected jump of ``handle`` on [lo, hi] (see :func:`_find_jump`).
+def _bisect_jump(curve, links, handle: int, lo: float, hi: float) -> Jump | None:
+    """Bisect a suspected jump of ``handle`` on [lo, hi] (see :func:`find_jump`).
 
     Keeps the half with the larger change of u; gives up (no jump) as soon as the
     kept half is no longer suspect, i.e. u is seen to vary smoothly there.
@@ -584,7 +586,7 @@ def _bisect_jump(curve, links, handle: int, lo: float, hi: float) -> _Jump | Non
         else:
             lo, u_lo, v_lo = mid, u_mid, v_mid
     size = abs(u_hi - u_lo)
-    return _Jump(handle, 0.5 * (lo + hi), size) if size > JUMP_SPEED * (hi - lo) else None
+    return Jump(handle, 0.5 * (lo + hi), size) if size > JUMP_SPEED * (hi - lo) else None
 
 
 # --------------------------------------------------------------------------- #

@@ -41,7 +41,7 @@ from formulation.turnaround_design import (
     turnaround_design_nlp,
 )
 from solvers.independent import turnaround_reference as reference
-from solvers.independent.design_check import _find_jump as find_jump
+from solvers.independent.design_check import find_jump
 from solvers.independent.speed_peak import peak_search
 from solvers.numerics.ipopt import IpoptProblem, IpoptSettings, SolveError
 from solvers.tasks.turnaround import reference_curve
