@@ -120,7 +120,7 @@ def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
     from experiments.cli import main
 
     out = tmp_path / "design"
-    args = ["design", "--n-benches", "12", "--pareto-points", "1", "--grid-levels", "1"]
+    args = ["design", "--n-benches", "12", "--pareto-points", "0", "--grid-levels", "1"]
     args += ["--quiet", "--out", str(out)]
     assert main(args) == 0
     for name in ("design.json", "design_curves.png", "design_pareto.png", "design_viewer.html"):
@@ -140,6 +140,7 @@ def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
     assert fastest["independent"]["peak_ratio"] < contest["peak_ratio"]
     assert shortest["independent"]["peak_ratio"] <= summary["limit_ratio"]
     assert shortest["length_m"] < contest["length_m"]
-    # Along the front a looser bound never gives a longer optimum.
-    lengths = [p["length_m"] for p in summary["pareto_front"] if "length_m" in p]
-    assert all(b <= a + 1e-9 for a, b in zip(lengths, lengths[1:], strict=False))
+    # The front's ends: B, then A, which is shorter (the bounds between are pareto_front's, slower).
+    ends = summary["pareto_front"]
+    assert [p["label"] for p in ends] == ["B", "A"]
+    assert ends[1]["length_m"] < ends[0]["length_m"]
