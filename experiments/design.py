@@ -176,8 +176,7 @@ def _section(found: DesignOptimum, scenario, settings, limit_ratio: float) -> di
         "design": found.design,
         "length_m": found.length,
         "peak_speed_ratio": found.peak_ratio,
-        "max_head_speed_m_per_s": settings.limit / found.peak_ratio,
-        "converged": found.converged,
+        "max_head_speed_m_per_s": found.max_head_speed(settings.limit),
         "peaks": found.peaks,
         "active_constraints": found.active,
         "geometry": found.geometry.as_dict(),
@@ -249,7 +248,6 @@ def _front_entry(section: dict, label: str) -> dict:
         "length_m": section["length_m"],
         "peak_speed_ratio": section["peak_speed_ratio"],
         "max_head_speed_m_per_s": section["max_head_speed_m_per_s"],
-        "converged": section["converged"],
         "design": section["design"],
     }
 
@@ -266,8 +264,7 @@ def _front_point(item, scenario, settings, limit_ratio: float) -> dict:
         "label": "",
         "length_m": item.length,
         "peak_speed_ratio": item.peak_ratio,
-        "max_head_speed_m_per_s": settings.limit / item.peak_ratio,
-        "converged": item.converged,
+        "max_head_speed_m_per_s": item.max_head_speed(settings.limit),
         "design": item.design,
         "independent_peak_ratio": check.peak_ratio,
         "independent_sampled_min_gap_m": check.min_gap,
@@ -279,7 +276,13 @@ def pareto_figure(summary: dict) -> plt.Figure:
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
     front = [p for p in summary["pareto_front"] if "length_m" in p]
     speeds = [p["max_head_speed_m_per_s"] for p in front]
-    ax.plot(speeds, [p["length_m"] for p in front], "o-", color="tab:blue", label="front")
+    ax.plot(
+        speeds,
+        [p["length_m"] for p in front],
+        "o",
+        color="tab:blue",
+        label="front: optima measured",
+    )
     for p in front:
         if p["label"]:
             ax.annotate(p["label"], (p["max_head_speed_m_per_s"], p["length_m"]),

@@ -117,8 +117,6 @@ class DesignOptimum:
         Rounds of the exchange loop, with the scan's peak at each design.
     seconds
         Wall time.
-    converged
-        Always True: a loop that stalls raises :class:`DesignError` instead.
     """
 
     problem: str
@@ -130,7 +128,6 @@ class DesignOptimum:
     active: list[dict]
     exchanges: list[dict]
     seconds: float = 0.0
-    converged: bool = True
     extra: dict = field(default_factory=dict)
 
     def max_head_speed(self, limit: float) -> float:
@@ -168,17 +165,16 @@ def _scan(geometry: TurnaroundGeometry, dragon: Dragon, step: float) -> _Scan:
     try:
         u = reference.chain(curve, dragon.link_lengths, times, 1.0)
     except RuntimeError as error:
-        raise _IrregularError(str(error), ()) from error
+        raise _IrregularError(str(error)) from error
     ratios = reference.rigid_bench_speeds(curve, u, 1.0)
     spikes = _spikes(times, u, ratios)
     try:
         jump = find_jump(curve, dragon.link_lengths, times, u, ratios)
     except RuntimeError as error:
-        raise _IrregularError(str(error), spikes) from error
+        raise _IrregularError(str(error)) from error
     if jump is not None:
         raise _IrregularError(
-            f"handle {jump.handle} jumps by {jump.size:.3g} m near t = {jump.time:.9g} s",
-            ((jump.handle, jump.time), *spikes),
+            f"handle {jump.handle} jumps by {jump.size:.3g} m near t = {jump.time:.9g} s"
         )
     return _Scan(curve, times, ratios, spikes)
 
@@ -234,16 +230,15 @@ def _candidates(
     dragon: Dragon,
     step: float,
     keep: frozenset[int] = frozenset(),
-    spikes: tuple[tuple[int, float], ...] = (),
 ) -> list[tuple[PeakMoment, float, float]]:
     """The peaks to track: the handles near the top of the scan, those in ``keep``, and
-    the spikes (handle, moment) seen here or at a rejected design."""
+    the scan's suspected spikes."""
     best = scan.ratios.max(axis=1)
     order = np.argsort(best)[::-1]
     chosen = [int(k) for k in order if best[k] >= best[order[0]] * (1 - CANDIDATE_BAND)]
     chosen = list(dict.fromkeys(chosen[:MAX_CANDIDATES] + sorted(keep)))
     wanted = [(k, None) for k in sorted(chosen) if k] + [
-        (k, t) for k, t in (*spikes, *scan.spikes) if k < dragon.n_handles
+        (k, t) for k, t in scan.spikes if k < dragon.n_handles
     ]
     found = []
     for k, near in wanted:
@@ -257,20 +252,21 @@ def _candidates(
 
 
 class _IrregularError(RuntimeError):
-    """A design's chain has no transversal root somewhere; ``spikes`` are where it was seen."""
-
-    def __init__(self, message: str, spikes: tuple[tuple[int, float], ...]) -> None:
-        super().__init__(message)
-        self.spikes = spikes
+    """A design's chain has no transversal root somewhere (the message says where)."""
 
 
-def _look(geometry, dragon, step, keep, spikes) -> list[tuple[PeakMoment, float, float]]:
+def _look(geometry, dragon, step, keep) -> list[tuple[PeakMoment, float, float]]:
     """Scan and zoom a design; :class:`_IrregularError` if the numpy chain fails anywhere."""
     scan = _scan(geometry, dragon, step)
     try:
-        return _candidates(scan, dragon, step, keep, spikes)
+        return _candidates(scan, dragon, step, keep)
     except RuntimeError as error:
-        raise _IrregularError(str(error), scan.spikes) from error
+        raise _IrregularError(str(error)) from error
+
+
+def _scout(dragon: Dragon, active: frozenset[int]) -> Dragon:
+    """The dragon the exchange rounds scan: the first benches and every tracked handle."""
+    return prefix_dragon(dragon, max((SCOUT_BENCHES, *active)) + 1)
 
 
 def _tied(moment: float, ratio: float, other: float, value: float) -> bool:
@@ -286,21 +282,18 @@ def _tied(moment: float, ratio: float, other: float, value: float) -> bool:
     return abs(moment - other) <= TIE_MOMENT and abs(ratio - value) <= TIE_RATIO * value
 
 
-def _guess(model: DesignNLP, geometry: TurnaroundGeometry, design, z, moments, dragon, nears):
-    """x0 from the numpy solver's chain at each block's moment (rates by the rigid-bench rule)."""
+def _guess(model: DesignNLP, geometry: TurnaroundGeometry, design, z, moments, dragon):
+    """x0 from the numpy solver's chain at each peak's moment (rates by the rigid-bench rule)."""
     curve = reference_curve(geometry)
     x0 = np.zeros(model.n_x)
     x0[:3], x0[3] = design, z
     h = 1e-5
-    for block, moment in zip(model.blocks, [*moments, *(n.time for n in nears)], strict=True):
+    for block, moment in zip(model.blocks, moments, strict=True):
         links = dragon.link_lengths[: block.n_handles - 1]
         times = np.array([moment, moment - h, moment + h])
         u = reference.chain(curve, links, times, 1.0)
         s, n = block.start, block.n_handles
         x0[s : s + n] = u[:, 0]
-        if block.kind == "near":
-            x0[s + n] = 0.0
-            continue
         rates = -reference.rigid_bench_speeds(curve, u, 1.0)
         x0[s + n : s + 2 * n] = rates[:, 0]
         if block.smooth:
@@ -339,20 +332,17 @@ def optimise_design(
     peaks: dict[PeakMoment, float] = {}
     exchanges: list[dict] = []
     base, scale = None, 1.0  # the last design whose scan succeeded, and the trust region's size
-    model = solution = None
     z, pinned = None, True
     active: frozenset[int] = frozenset()
     base_top = math.inf
     solved = (None, None)  # the last successful solve: its model and solution
-    seen: tuple[tuple[int, float], ...] = ()  # spikes (handle, moment) met so far
     for _ in range(MAX_EXCHANGES):
         geometry = design_curve(pitch, radius, design)
-        scout = prefix_dragon(dragon, max(SCOUT_BENCHES, *active, *(k for k, _ in seen), 0) + 1)
         try:
-            found = _look(geometry, scout, step, active, seen)
+            found = _look(geometry, _scout(dragon, active), step, active)
             if z is not None and max(r for _, _, r in found) <= z * (1 + EXCHANGE_TOL) + 1e-12:
                 # The scout saw nothing new: the whole dragon must agree before we stop.
-                found = _look(geometry, dragon, step, active, seen)
+                found = _look(geometry, dragon, step, active)
         except _IrregularError as error:  # the chain has no transversal root somewhere
             exchanges.append({"design": _named(design), "irregular": str(error)})
             if base is None:
@@ -376,8 +366,7 @@ def optimise_design(
                 # New peaks rose above what the NLP saw: back to the base, with them tracked.
                 active, design, scale, pinned = active | learned, base, scale / 4, True
                 geometry = design_curve(pitch, radius, base)
-                scout = prefix_dragon(dragon, max(SCOUT_BENCHES, *active, 0) + 1)
-                found = _look(geometry, scout, step, active, seen)
+                found = _look(geometry, _scout(dragon, active), step, active)
                 if progress:
                     progress(f"{problem}: rejected (new peaks); trust region {scale:g}")
             else:
@@ -390,7 +379,7 @@ def optimise_design(
             _passage(geometry, dragon),
         )  # fmt: skip
         base_geometry = design_curve(pitch, radius, base)
-        x0 = _guess(model, base_geometry, base, 2.0, list(peaks.values()), dragon, ())
+        x0 = _guess(model, base_geometry, base, 2.0, list(peaks.values()), dragon)
         lbx, ubx, lbg, ubg = model.bounds()
         _trust_region(model, lbx, ubx, base, list(peaks.values()), scale)
         solver = IpoptProblem(
@@ -463,7 +452,7 @@ def _trust_region(model: DesignNLP, lbx, ubx, design, moments, scale: float) -> 
             lbx[end], ubx[end] = moment - MOMENT_WINDOW, moment + MOMENT_WINDOW
 
 
-def _optimum(problem, model, solution, geometry, exchanges, started, converged=True):
+def _optimum(problem, model, solution, geometry, exchanges, started):
     lam = solution.lam_g
     names = np.array(model.row_names)
     peak_rows = []
@@ -502,7 +491,7 @@ def _optimum(problem, model, solution, geometry, exchanges, started, converged=T
     design = model.design(solution.x)
     return DesignOptimum(
         problem=problem,
-        design=dict(zip(DESIGN_NAMES, design.tolist(), strict=True)),
+        design=_named(design),
         geometry=geometry,
         length=geometry.length,
         peak_ratio=max(_tracked_ratios(model, solution.x)),
@@ -510,7 +499,6 @@ def _optimum(problem, model, solution, geometry, exchanges, started, converged=T
         active=active,
         exchanges=exchanges,
         seconds=time.perf_counter() - started,
-        converged=converged,
         extra={"objective": solution.objective},
     )
 
