@@ -130,6 +130,10 @@ larger sampled speed at its ends plus _JUMP_SLACK (m/s): smooth peaks do not do 
 the sampling the scan uses; the bisection then decides."""
 _JUMP_RESOLUTION = 1e-9
 _MAX_SUSPECTS = 8
+_JUMP_TRACE = 1000
+"""Sphere-tracing steps per handle inside a suspected jump: a chain that needs more is
+at a fold (regular chains at ratios up to 60 need under 2,000 steps in all, Newton's
+included, over a whole passage; those the design admits, under 25)."""
 _WINDOW_STEPS = 1000
 _PROBLEMS = ("shortest", "fastest")
 
@@ -568,7 +572,9 @@ def _bisect_jump(curve, links, handle: int, lo: float, hi: float) -> Jump | None
 
     def state(t: float) -> tuple[float, float]:
         try:
-            u, _, _, rate = reference.chain_with_rates(curve, links, np.array([t]), 1.0)
+            u, _, _, rate = reference.chain_with_rates(
+                curve, links, np.array([t]), 1.0, max_trace=_JUMP_TRACE
+            )
         except RuntimeError as error:
             raise RuntimeError(
                 f"{error}, for handle {handle} at t = {t:.9g} s inside a suspected jump"

@@ -93,6 +93,9 @@ __all__ = [
 
 _MAX_NEWTON = 100
 _MAX_TRACE = 10_000
+_STALLED_TRACE = 1e-13
+"""m: when every unsafe entry's tracing step is this small, the tracing has stalled at a
+double root (10,000 more steps would move it by less than 1e-9 m): the chain fails there."""
 _ROOT_TOL = 1e-12  # m, accepted |f - d| at a handle
 _NEWTON_STEP_TOL = 1e-12  # m: a Newton step this small ends the iteration (quadratic rate)
 
@@ -351,7 +354,12 @@ def _distance_and_slope(curve: SCurve, w: np.ndarray, px: np.ndarray, py: np.nda
 
 
 def _next_handle(
-    curve: SCurve, u: np.ndarray, d: float, px: np.ndarray, py: np.ndarray
+    curve: SCurve,
+    u: np.ndarray,
+    d: float,
+    px: np.ndarray,
+    py: np.ndarray,
+    max_trace: int = _MAX_TRACE,
 ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
     """Smallest w > u with |p(w) - p(u)| = d, for every entry of ``u``.
 
@@ -361,15 +369,24 @@ def _next_handle(
     """
     bound = 2 / d + curve.max_curvature
     lo = u + d
-    for _ in range(_MAX_TRACE):
-        f, slope, _ = _distance_and_slope(curve, lo, px, py)
-        gap = np.maximum(d - f, 0.0)
-        safe = (slope > 0) & (gap <= 0.5 * d) & (gap <= slope * slope / (4 * bound))
+    f, slope, _ = _distance_and_slope(curve, lo, px, py)
+    # Only the entries not yet safe move, so only they are traced on: a safe entry's
+    # residual would come out the same at every step.
+    moving = np.arange(lo.size)
+    fm, slope_m = f, slope
+    for _ in range(max_trace):
+        gap = np.maximum(d - fm, 0.0)
+        safe = (slope_m > 0) & (gap <= 0.5 * d) & (gap <= slope_m * slope_m / (4 * bound))
         if np.all(safe):
             break
-        lo = np.where(safe, lo, lo + gap)
-    else:
-        raise RuntimeError("sphere tracing did not reach the nearest root")
+        moving, gap = moving[~safe], gap[~safe]
+        if np.all(gap <= _STALLED_TRACE):
+            break  # no entry can move any more: a double root (a fold of the chain)
+        lo[moving] += gap
+        fm, slope_m, _ = _distance_and_slope(curve, lo[moving], px[moving], py[moving])
+        f[moving], slope[moving] = fm, slope_m
+    if not np.all(safe):
+        raise RuntimeError(f"sphere tracing did not reach the nearest root in {max_trace} steps")
     w = lo
     for i in range(_MAX_NEWTON):
         if i:
@@ -385,7 +402,11 @@ def _next_handle(
 
 
 def _chain_sampled(
-    curve: SCurve, link_lengths: np.ndarray, times: np.ndarray, head_speed: float
+    curve: SCurve,
+    link_lengths: np.ndarray,
+    times: np.ndarray,
+    head_speed: float,
+    max_trace: int = _MAX_TRACE,
 ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
     """:func:`chain`, and the sample (x, y, tx, ty) of the path at every handle."""
     d = np.asarray(link_lengths, float)
@@ -401,23 +422,31 @@ def _chain_sampled(
     for part, values in zip(sample, front, strict=True):
         part[0] = values
     for k in range(d.size):
-        u[k + 1], front = _next_handle(curve, u[k], float(d[k]), front[0], front[1])
+        u[k + 1], front = _next_handle(
+            curve, u[k], float(d[k]), front[0], front[1], max_trace
+        )
         for part, values in zip(sample, front, strict=True):
             part[k + 1] = values
     return u, sample
 
 
 def chain_with_rates(
-    curve: SCurve, link_lengths: np.ndarray, times: np.ndarray, head_speed: float
+    curve: SCurve,
+    link_lengths: np.ndarray,
+    times: np.ndarray,
+    head_speed: float,
+    max_trace: int = _MAX_TRACE,
 ) -> tuple[np.ndarray, ...]:
     """Path parameters u, points (x, y) and rates -du/dt of all handles, from one chain solve.
 
     Each of shape (n_links + 1, n_times); a rate is > 0 while its handle moves the
     head's way, and its absolute value is the handle's speed (rigid-bench rule).
     The same numbers as :func:`chain`, :func:`points` and :func:`rigid_bench_speeds`
-    (with signs), without evaluating the path at the handles twice.
+    (with signs), without evaluating the path at the handles twice. ``max_trace``
+    caps the sphere-tracing steps per handle (RuntimeError beyond): a caller that
+    only asks whether the chain folds near a moment can give up sooner.
     """
-    u, sample = _chain_sampled(curve, link_lengths, times, head_speed)
+    u, sample = _chain_sampled(curve, link_lengths, times, head_speed, max_trace)
     return u, sample[0], sample[1], _rigid_bench_rates(curve, u, head_speed, sample)
 
 

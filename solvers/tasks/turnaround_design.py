@@ -23,10 +23,11 @@ either.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -340,8 +341,13 @@ def optimise_design(
         geometry = design_curve(pitch, radius, design)
         try:
             found = _look(geometry, _scout(dragon, active), step, active)
-            if z is not None and max(r for _, _, r in found) <= z * (1 + EXCHANGE_TOL) + 1e-12:
-                # The scout saw nothing new: the whole dragon must agree before we stop.
+            if (
+                z is not None
+                and not pinned
+                and max(r for _, _, r in found) <= z * (1 + EXCHANGE_TOL) + 1e-12
+            ):
+                # The scout saw nothing new and the step was free: the loop may stop, once
+                # the whole dragon agrees.
                 found = _look(geometry, dragon, step, active)
         except _IrregularError as error:  # the chain has no transversal root somewhere
             exchanges.append({"design": _named(design), "irregular": str(error)})
@@ -374,17 +380,14 @@ def optimise_design(
                     scale = min(1.0, 2 * scale)  # accepted: let the region grow again
             peaks = {peak: moment for peak, moment, _ in found}
             base, base_top = design, max(ratio for _, _, ratio in found)
-        model = turnaround_design_nlp(
-            pitch, radius, dragon, tuple(peaks), (), objective, ratio_bounds,
-            _passage(geometry, dragon),
-        )  # fmt: skip
+        model, solver = _design_solver(
+            pitch, radius, dragon, tuple(peaks), objective, tuple(ratio_bounds)
+        )
+        model = replace(model, passage=_passage(geometry, dragon))
         base_geometry = design_curve(pitch, radius, base)
         x0 = _guess(model, base_geometry, base, 2.0, list(peaks.values()), dragon)
         lbx, ubx, lbg, ubg = model.bounds()
         _trust_region(model, lbx, ubx, base, list(peaks.values()), scale)
-        solver = IpoptProblem(
-            model.nlp, IpoptSettings(max_iter=150, tol=1e-12, extra=NO_BOUND_RELAXATION), "design"
-        )
         try:
             bound = np.array([limit_ratio * (1 - BOUND_MARGIN)])
             solution = solver.solve(x0, bound, lbg, ubg, lbx, ubx)
@@ -413,6 +416,19 @@ def optimise_design(
             > MULTIPLIER_TOL
         )
     raise DesignError(f"the {problem} exchange loop did not converge in {MAX_EXCHANGES} rounds")
+
+
+@functools.lru_cache(maxsize=64)
+def _design_solver(pitch, radius, dragon, peaks, objective, ratio_bounds):
+    """The design NLP for a set of tracked peaks, and its Ipopt solver, built once.
+
+    The exchange loop returns to a set of peaks it has solved before (after a
+    rejected step, and from one bound of the front to the next); building the
+    NLP's derivatives takes longer than most of its solves.
+    """
+    model = turnaround_design_nlp(pitch, radius, dragon, peaks, (), objective, ratio_bounds)
+    settings = IpoptSettings(max_iter=150, tol=1e-12, extra=NO_BOUND_RELAXATION)
+    return model, IpoptProblem(model.nlp, settings, "design")
 
 
 def _worse(problem: str, top: float, base_top: float, limit_ratio: float) -> bool:
