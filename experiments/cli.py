@@ -259,8 +259,14 @@ def _run_task(args: argparse.Namespace, progress: Progress) -> None:
     module = importlib.import_module(task.module)
     if hasattr(module, "check"):  # the task's own cross-field checks, before anything is written
         module.check(scenario, settings)
+    created = not args.out.exists()
     args.out.mkdir(exist_ok=True)
-    module.run(scenario, settings, args.out, progress)
+    try:
+        module.run(scenario, settings, args.out, progress)
+    except BaseException:
+        if created and not any(args.out.iterdir()):
+            args.out.rmdir()  # the run wrote nothing: leave no trace of it either
+        raise
 
 
 def main(argv: Sequence[str] | None = None) -> int:

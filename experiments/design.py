@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import multiprocessing as mp
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -27,6 +29,7 @@ from formulation.turnaround import TurnaroundGeometry
 from solvers.independent.design_check import (
     brute_force_grid,
     check_design,
+    default_bounds,
     no_better_than,
     perturbation_check,
 )
@@ -62,26 +65,54 @@ def run(
     limit_ratio = settings.limit / scenario.head_speed
     common = {"pitch": scenario.pitch, "radius": scenario.radius, "dragon": scenario.dragon}
     theta_max = scenario.radius / (scenario.pitch / (2 * math.pi))
-    with progress.step("the contest's curve, checked independently"):
-        contest = _evidence(scenario, (theta_max, theta_max, scenario.ratio), limit_ratio)
-    with progress.step("problem B: the fastest admissible S-curve (exchange loop)"):
-        fastest = optimise_design("fastest", limit_ratio=limit_ratio, **common)
-    with progress.step("problem A: the shortest admissible S-curve (exchange loop)"):
-        shortest = optimise_design("shortest", limit_ratio=limit_ratio, **common)
-    with progress.step(f"problem C: {settings.pareto_points} bounds of the front (continuation)"):
-        front = pareto_front(
-            shortest=shortest, fastest=fastest, points=settings.pareto_points, **common
-        )
-    results = {}
-    for name, found in (("fastest", fastest), ("shortest", shortest)):
-        with progress.step(f"checking {name}: peak search, gaps, certificate over the passage"):
-            results[name] = _section(found, scenario, settings, limit_ratio)
-    if settings.grid_levels:
-        for name, found in (("fastest", fastest), ("shortest", shortest)):
-            with progress.step(f"{name}: brute-force grid and perturbations (independent)"):
-                results[name].update(_optimality(name, found, scenario, settings, limit_ratio))
-    with progress.step("checking the front's points: peak search and sampled gaps"):
-        points = [_front_point(item, scenario, settings, limit_ratio) for item in front]
+    contest_design = (theta_max, theta_max, scenario.ratio)
+    bracket = (settings.min_ratio, settings.max_ratio)
+    side_by_side = f"{settings.workers} process{'es' if settings.workers > 1 else ''}"
+    with _executor(settings.workers) as pool:
+        with progress.step(
+            f"problems B (fastest) and A (shortest) by the exchange loop, and the contest's "
+            f"curve checked independently ({side_by_side})"
+        ):
+            jobs = {
+                name: pool.submit(
+                    optimise_design, name, limit_ratio=limit_ratio, ratio_bounds=bracket, **common
+                )
+                for name in ("fastest", "shortest")
+            }
+            checked = pool.submit(_evidence, scenario, contest_design, limit_ratio)
+            fastest, shortest = _solved(jobs, scenario, settings, limit_ratio)
+            contest = checked.result()
+        with progress.step(
+            f"problem C: {settings.pareto_points} bounds of the front, and B and A checked: "
+            f"peak search, gaps, certificate over the passage ({side_by_side})"
+        ):
+            front_job = pool.submit(
+                pareto_front,
+                shortest=shortest,
+                fastest=fastest,
+                points=settings.pareto_points,
+                ratio_bounds=bracket,
+                **common,
+            )
+            checks = {
+                name: pool.submit(_section, found, scenario, settings, limit_ratio)
+                for name, found in (("fastest", fastest), ("shortest", shortest))
+            }
+            results = {name: job.result() for name, job in checks.items()}
+            front = front_job.result()
+        if settings.grid_levels:
+            with progress.step(f"B and A: brute-force grid and perturbations ({side_by_side})"):
+                jobs = {
+                    name: pool.submit(_optimality, name, found, scenario, settings, limit_ratio)
+                    for name, found in (("fastest", fastest), ("shortest", shortest))
+                }
+                for name, job in jobs.items():
+                    results[name].update(job.result())
+        with progress.step("checking the front's points: peak search and sampled gaps"):
+            point_jobs = [
+                pool.submit(_front_point, item, scenario, settings, limit_ratio) for item in front
+            ]
+            points = [job.result() for job in point_jobs]
     summary = {
         "task": "design",
         "scenario": BY_NAME["design"].section(scenario, settings),
@@ -138,6 +169,61 @@ def check(scenario: TurnaroundScenario, settings: DesignSettings) -> None:
         )
 
 
+class NoAdmissibleDesignError(ValueError):
+    """The disc and the ratio bracket hold no admissible S-curve for the dragon and limit."""
+
+
+EMPTINESS_GRID = (7, 7, 9)
+"""Points per variable (theta_E, theta_X, k) of the coarse grid that looks for any admissible
+design when both exchange loops fail or B is above the limit."""
+
+
+def _solved(jobs: dict, scenario, settings, limit_ratio: float) -> tuple:
+    """B and A from their jobs; if there is none to be had, why, by name.
+
+    Raises
+    ------
+    NoAdmissibleDesignError
+        If the fastest design (B) is above the limit or neither loop converged,
+        and the independent coarse grid over the disc and the ratio bracket
+        finds no admissible design either: the disc is too small, or the
+        bracket too narrow, for this dragon at this limit.
+    DesignError
+        If a loop failed although the grid finds an admissible design.
+    """
+    found, failures = {}, {}
+    for name, job in jobs.items():
+        try:
+            found[name] = job.result()
+        except DesignError as error:
+            failures[name] = error
+    fastest = found.get("fastest")
+    if fastest is not None and fastest.peak_ratio <= limit_ratio and not failures:
+        return fastest, found["shortest"]
+    if fastest is not None and fastest.peak_ratio > limit_ratio:
+        why = f"the fastest design B has rho* = {fastest.peak_ratio:.9g}"
+    else:
+        why = f"the exchange loops failed ({'; '.join(map(str, failures.values()))})"
+    bracket = (settings.min_ratio, settings.max_ratio)
+    grid = brute_force_grid(
+        scenario.pitch, scenario.radius, scenario.dragon, limit_ratio, "shortest",
+        bounds=(*default_bounds(scenario.pitch, scenario.radius)[:2], bracket),
+        coarse=EMPTINESS_GRID, levels=0, workers=1,
+    )  # fmt: skip
+    if grid.best is not None:
+        raise DesignError(
+            f"{why}, but the independent grid finds the admissible design {grid.best}; "
+            "the loops' failure is the solver's, not the problem's"
+        )
+    raise NoAdmissibleDesignError(
+        f"radius, min_ratio and max_ratio: the disc of radius {scenario.radius} m with the "
+        f"arc ratio in [{bracket[0]}, {bracket[1]}] holds no admissible S-curve for this "
+        f"dragon at limit {settings.limit} m/s (rho* <= {limit_ratio:.9g}): {why}, and none of "
+        f"the {len(grid.points)} designs of the independent grid is admissible; a larger "
+        "radius, a wider ratio bracket or a higher limit is needed"
+    )
+
+
 def _geometry(scenario, theta_e, theta_x, ratio) -> TurnaroundGeometry:
     from formulation.turnaround import s_curve
 
@@ -185,6 +271,29 @@ def _section(found: DesignOptimum, scenario, settings, limit_ratio: float) -> di
         "independent_minus_nlp_peak_ratio": agreement,
         "seconds": found.seconds,
     }
+
+
+class _InProcess(Executor):
+    """An executor that runs each call at once, in this process (``workers = 1``)."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as error:  # noqa: BLE001 - handed to the caller by result()
+            future.set_exception(error)
+        return future
+
+
+def _executor(workers: int) -> Executor:
+    """A pool of ``workers`` fresh processes, or this process alone for 1.
+
+    The jobs (the exchange loops, the independent checks) are deterministic and
+    share nothing, so the answers are those of one process, in the same order.
+    """
+    if workers == 1:
+        return _InProcess()
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
 
 
 GRID_TOL = {"shortest": 1e-6, "fastest": 1e-9}
@@ -288,8 +397,11 @@ def pareto_figure(summary: dict) -> plt.Figure:
             ax.annotate(p["label"], (p["max_head_speed_m_per_s"], p["length_m"]),
                         textcoords="offset points", xytext=(6, 4))  # fmt: skip
     contest = summary["contest"]
-    ax.plot(contest["max_head_speed_m_per_s"], contest["length_m"], "s", color="0.2",
-            label="contest curve")  # fmt: skip
+    if contest["max_head_speed_m_per_s"] is not None:
+        ax.plot(contest["max_head_speed_m_per_s"], contest["length_m"], "s", color="0.2",
+                label="contest curve")  # fmt: skip
+    else:  # the contest's ratio on this disc: the chain is not regular, so it has no v*
+        ax.plot([], [], "s", color="0.2", label=f"contest curve: {contest['status']}")
     ax.set_xlabel("largest admissible head speed v* (m/s)")
     ax.set_ylabel("S-curve length L (m)")
     ax.set_title("The trade-off: shorter S-curves need a slower head")

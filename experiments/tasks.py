@@ -19,6 +19,7 @@ from formulation.dragon import Dragon
 from formulation.validation import field_spec
 from solvers.scenario import (
     CoilingScenario,
+    DesignScenario,
     DesignSettings,
     PitchSearch,
     SpeedLimitSettings,
@@ -199,7 +200,7 @@ DESIGN = Task(
     "at the head speed. Each optimum and the contest's curve are checked by the independent "
     "numpy tools (peak search, sampled exact gaps, the exact certificate). Writes design.json "
     "and design_curves.png.",
-    TurnaroundScenario,
+    DesignScenario,
     DesignSettings,
     unused=("ratio",),
 )

@@ -397,6 +397,21 @@ class TurnaroundScenario(_ScenarioBase):
 Scenario = CoilingScenario | TurnaroundScenario
 
 
+@dataclass(frozen=True)
+class DesignScenario(TurnaroundScenario):
+    """A :class:`TurnaroundScenario` for designing the turnaround (``bench-dragon design``).
+
+    The contest's curve (``ratio``) is only compared with the designs, so it need
+    not fit the dragon: the arc-fit condition that Tasks 4-5 assume is neither
+    necessary nor sufficient for admissibility (docs chapter 6), and the design
+    task reports what the independent check finds on that curve instead. A disc
+    that holds no admissible S-curve at all is refused by the design task itself.
+    """
+
+    def _check(self) -> None:
+        self.geometry  # noqa: B018 - the contest's curve must exist (its constants are checked)
+
+
 def _turnaround_motion(
     scenario: TurnaroundScenario,
     geometry: TurnaroundGeometry,
@@ -557,6 +572,30 @@ class DesignSettings:
             kind=int,
         ),
     )
+    min_ratio: float = field(
+        default=0.1,
+        metadata=spec("smallest arc ratio k = r1 / r2 the designs may use", "", 0.0, 100.0),
+    )
+    max_ratio: float = field(
+        default=10.0,
+        metadata=spec("largest arc ratio k = r1 / r2 the designs may use", "", 0.0, 100.0),
+    )
+    workers: int = field(
+        default=2,
+        metadata=spec(
+            "processes that solve and check the designs side by side (the answers do not "
+            "depend on it)",
+            low=1,
+            high=64,
+            low_open=False,
+            kind=int,
+        ),
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)
+        if self.min_ratio >= self.max_ratio:
+            raise ValueError(
+                f"min_ratio must be < max_ratio (the bracket of the arc ratio), got "
+                f"min_ratio {self.min_ratio!r} and max_ratio {self.max_ratio!r}"
+            )

@@ -15,7 +15,9 @@ import numpy as np
 import pytest
 
 from formulation.biarc import biarc_constants_function
+from formulation.dragon import CONTEST_DRAGON
 from formulation.turnaround import TurnaroundPath, s_curve
+from formulation.turnaround_design import prefix_dragon
 from solvers.independent import turnaround_reference as reference
 
 PITCH, RADIUS = 1.7, 4.5
@@ -103,6 +105,86 @@ def test_design_refuses_a_limit_at_the_head_speed_and_writes_nothing(tmp_path, c
     assert main(["design", "--limit", "1.0", "--head-speed", "1.0", "--out", str(out)]) == 2
     assert "limit must be > the head speed 1.0 m/s" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("options", "names"),
+    [
+        (["--radius", "2.2"], "radius, min_ratio and max_ratio"),
+        (["--min-ratio", "6", "--max-ratio", "8"], "radius, min_ratio and max_ratio"),
+    ],
+)
+def test_a_design_space_without_admissible_curves_is_refused_and_nothing_is_written(
+    tmp_path, capsys, options, names
+) -> None:
+    """A disc too small for the head's bench, or a bracket of very unequal arcs: no design.
+
+    Independently of the loops and the grid that the error rests on, the
+    numpy check finds every symmetric curve on the disc's boundary in the
+    space inadmissible (or too fast).
+    """
+    from experiments.cli import main
+    from solvers.independent.design_check import check_design
+
+    out = tmp_path / "design"
+    args = ["design", "--n-benches", "5", "--quiet", "--out", str(out), *options]
+    assert main(args) == 2
+    error = capsys.readouterr().err
+    assert names in error and "holds no admissible S-curve" in error, error
+    assert not out.exists()
+    radius = float(options[1]) if options[0] == "--radius" else RADIUS
+    ratios = (6.0, 7.0, 8.0) if options[0] == "--min-ratio" else (0.25, 1.0, 4.0)
+    top = radius / (PITCH / (2 * math.pi))
+    dragon = prefix_dragon(CONTEST_DRAGON, 5)
+    for ratio in ratios:
+        check = check_design(PITCH, radius, top, top, ratio, dragon, limit_ratio=2.0)
+        assert not check.admissible, (ratio, check.as_dict())
+
+
+def test_a_ratio_bracket_must_be_ordered_and_nothing_is_written(tmp_path, capsys) -> None:
+    from experiments.cli import main
+
+    out = tmp_path / "design"
+    assert main(["design", "--min-ratio", "2", "--max-ratio", "1", "--out", str(out)]) == 2
+    assert "min_ratio must be < max_ratio" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def _answers(value):
+    """A design.json without its wall times (keys with "seconds" in their names)."""
+    if isinstance(value, dict):
+        return {k: _answers(v) for k, v in value.items() if "seconds" not in k}
+    if isinstance(value, list):
+        return [_answers(v) for v in value]
+    return value
+
+
+@pytest.mark.slow
+def test_design_answers_do_not_depend_on_the_workers(tmp_path) -> None:
+    """One process or a pool of two: the same design.json, bit for bit, but for wall times.
+
+    With 8 benches the peaks are the contest dragon's (they sit on the first
+    handles), so B, A and one point of the front between them are all solved.
+    """
+    import json
+
+    from experiments.cli import main
+
+    summaries = []
+    for workers in ("1", "2"):
+        out = tmp_path / f"workers-{workers}"
+        args = ["design", "--n-benches", "8", "--pareto-points", "1", "--workers", workers]
+        assert main([*args, "--quiet", "--out", str(out)]) == 0
+        summaries.append(json.loads((out / "design.json").read_text()))
+    one, two = (_answers(s) for s in summaries)
+    assert one["fastest"] == two["fastest"] and one["shortest"] == two["shortest"]
+    assert one["pareto_front"] == two["pareto_front"]
+    # The front's point lies between B and A, and the independent peak search agrees with it.
+    b, point, a = one["pareto_front"]
+    assert b["peak_speed_ratio"] < point["peak_speed_ratio"] < a["peak_speed_ratio"]
+    assert a["length_m"] < point["length_m"] < b["length_m"]
+    assert abs(point["independent_peak_ratio"] - point["peak_speed_ratio"]) <= 1e-9
 
 
 def test_the_design_problem_must_be_named() -> None:

@@ -422,9 +422,7 @@ def _chain_sampled(
     for part, values in zip(sample, front, strict=True):
         part[0] = values
     for k in range(d.size):
-        u[k + 1], front = _next_handle(
-            curve, u[k], float(d[k]), front[0], front[1], max_trace
-        )
+        u[k + 1], front = _next_handle(curve, u[k], float(d[k]), front[0], front[1], max_trace)
         for part, values in zip(sample, front, strict=True):
             part[k + 1] = values
     return u, sample

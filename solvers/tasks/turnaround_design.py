@@ -71,6 +71,9 @@ SPIKE_FACTOR, SPIKE_SLACK = 2.0, 1.0
 SPIKE_SLACK (m/s) is a suspected spike of the ratio (or a jump of the chain): zoomed."""
 KINK_TOL = 1e-7
 """A handle this close (m) to a joint at a zoomed peak makes it a kink."""
+NEAR_KINK = 1e-3
+"""A smooth peak with a handle this close (m) to a joint may be about to become a kink as
+the design moves; when the NLP fails with it, the loop tracks it as the kink instead."""
 DESIGN_STEP = np.array([1.0, 1.0, 0.5])
 """Largest change of (theta_E, theta_X, k) in one exchange round (a trust region)."""
 ACCEPT_SLACK = 1e-3
@@ -79,8 +82,6 @@ than this fraction; beyond, the loop returns to the base with the new peaks trac
 NO_BOUND_RELAXATION = {"bound_relax_factor": 0.0}
 """Ipopt relaxes bounds by 1e-8 (relative) by default, which let an exit on the disc's
 boundary end 2e-12 m outside it: the design keeps its bounds exactly."""
-FRONT_STEP = 0.05
-"""Largest change of rho_bar between two solves of the front's continuation."""
 MIN_SCALE = 1e-3
 """The loop gives up when the trust region has shrunk below this fraction of DESIGN_STEP."""
 MOMENT_WINDOW = 0.5
@@ -215,15 +216,28 @@ def _zoom(
     return found.time, found.ratio
 
 
-def _kind(curve: reference.SCurve, dragon: Dragon, handle: int, moment: float) -> PeakMoment:
+def _crossing(
+    curve: reference.SCurve, dragon: Dragon, handle: int, moment: float, tol: float
+) -> tuple[int, str] | None:
+    """(i, joint) if handle i (of ``handle`` and those ahead) is within ``tol`` of a joint."""
     links = dragon.link_lengths[: max(handle, 1)]
     u = reference.chain(curve, links, np.array([moment]), 1.0)[: handle + 1, 0]
     joints = (0.0, -curve.length1, -curve.length)
     for i, value in enumerate(u):
         for name, joint in zip(JOINTS, joints, strict=True):
-            if abs(value - joint) <= KINK_TOL:
-                return PeakMoment(handle, (i, name))
-    return PeakMoment(handle)
+            if abs(value - joint) <= tol:
+                return i, name
+    return None
+
+
+def _kind(
+    curve: reference.SCurve, dragon: Dragon, handle: int, moment: float, kinks: frozenset[int]
+) -> PeakMoment:
+    """A kink if a handle is on a joint at the peak (or near one, for a handle in ``kinks``)."""
+    crossing = _crossing(curve, dragon, handle, moment, KINK_TOL)
+    if crossing is None and handle in kinks:
+        crossing = _crossing(curve, dragon, handle, moment, NEAR_KINK)
+    return PeakMoment(handle, crossing)
 
 
 def _candidates(
@@ -231,9 +245,10 @@ def _candidates(
     dragon: Dragon,
     step: float,
     keep: frozenset[int] = frozenset(),
+    kinks: frozenset[int] = frozenset(),
 ) -> list[tuple[PeakMoment, float, float]]:
     """The peaks to track: the handles near the top of the scan, those in ``keep``, and
-    the scan's suspected spikes."""
+    the scan's suspected spikes (``kinks``: see :func:`_kind`)."""
     best = scan.ratios.max(axis=1)
     order = np.argsort(best)[::-1]
     chosen = [int(k) for k in order if best[k] >= best[order[0]] * (1 - CANDIDATE_BAND)]
@@ -248,7 +263,7 @@ def _candidates(
             continue  # the suspect was a steep flank, not a hill of its own
         if any(_tied(moment, ratio, other, value) for _, other, value in found):
             continue  # the same peak as a handle ahead's: a bench with both ends on one arc
-        found.append((_kind(scan.curve, dragon, k, moment), moment, ratio))
+        found.append((_kind(scan.curve, dragon, k, moment, kinks), moment, ratio))
     return found
 
 
@@ -256,11 +271,11 @@ class _IrregularError(RuntimeError):
     """A design's chain has no transversal root somewhere (the message says where)."""
 
 
-def _look(geometry, dragon, step, keep) -> list[tuple[PeakMoment, float, float]]:
+def _look(geometry, dragon, step, keep, kinks) -> list[tuple[PeakMoment, float, float]]:
     """Scan and zoom a design; :class:`_IrregularError` if the numpy chain fails anywhere."""
     scan = _scan(geometry, dragon, step)
     try:
-        return _candidates(scan, dragon, step, keep)
+        return _candidates(scan, dragon, step, keep, kinks)
     except RuntimeError as error:
         raise _IrregularError(str(error)) from error
 
@@ -268,6 +283,16 @@ def _look(geometry, dragon, step, keep) -> list[tuple[PeakMoment, float, float]]
 def _scout(dragon: Dragon, active: frozenset[int]) -> Dragon:
     """The dragon the exchange rounds scan: the first benches and every tracked handle."""
     return prefix_dragon(dragon, max((SCOUT_BENCHES, *active)) + 1)
+
+
+def _near_kinks(geometry: TurnaroundGeometry, dragon: Dragon, peaks: dict) -> frozenset[int]:
+    """Handles of the tracked peaks at which some handle is within NEAR_KINK of a joint."""
+    curve = reference_curve(geometry)
+    return frozenset(
+        peak.handle
+        for peak, moment in peaks.items()
+        if _crossing(curve, dragon, peak.handle, moment, NEAR_KINK) is not None
+    )
 
 
 def _tied(moment: float, ratio: float, other: float, value: float) -> bool:
@@ -322,25 +347,33 @@ def optimise_design(
         rho_bar = limit / head speed: the largest speed ratio allowed (A only).
     start
         Initial design (theta_E, theta_X, k); default the symmetric curve on
-        the disc's boundary with k = 1.
+        the disc's boundary with k = 1 (or the end of ``ratio_bounds`` nearest 1).
+    ratio_bounds
+        The bracket (lo, hi) of the ratio k.
     """
     if problem not in ("shortest", "fastest"):
         raise ValueError(f"problem must be 'shortest' or 'fastest', got {problem!r}")
     started = time.perf_counter()
     theta_max = radius / (pitch / (2 * math.pi))
-    design = np.array(start if start is not None else (theta_max, theta_max, 1.0), float)
+    lo, hi = ratio_bounds
+    if not 0 < lo < hi:
+        raise ValueError(f"ratio_bounds must be (lo, hi) with 0 < lo < hi, got {ratio_bounds!r}")
+    default = (theta_max, theta_max, min(max(1.0, lo), hi))
+    design = np.array(start if start is not None else default, float)
     objective = "length" if problem == "shortest" else "peak"
     peaks: dict[PeakMoment, float] = {}
     exchanges: list[dict] = []
     base, scale = None, 1.0  # the last design whose scan succeeded, and the trust region's size
     z, pinned = None, True
     active: frozenset[int] = frozenset()
+    kinks: frozenset[int] = frozenset()  # handles whose near-joint peaks are kinks
+    toggled: set[tuple] = set()  # the bases at which a failure has changed their kind
     base_top = math.inf
     solved = (None, None)  # the last successful solve: its model and solution
     for _ in range(MAX_EXCHANGES):
         geometry = design_curve(pitch, radius, design)
         try:
-            found = _look(geometry, _scout(dragon, active), step, active)
+            found = _look(geometry, _scout(dragon, active), step, active, kinks)
             if (
                 z is not None
                 and not pinned
@@ -348,7 +381,7 @@ def optimise_design(
             ):
                 # The scout saw nothing new and the step was free: the loop may stop, once
                 # the whole dragon agrees.
-                found = _look(geometry, dragon, step, active)
+                found = _look(geometry, dragon, step, active, kinks)
         except _IrregularError as error:  # the chain has no transversal root somewhere
             exchanges.append({"design": _named(design), "irregular": str(error)})
             if base is None:
@@ -372,7 +405,7 @@ def optimise_design(
                 # New peaks rose above what the NLP saw: back to the base, with them tracked.
                 active, design, scale, pinned = active | learned, base, scale / 4, True
                 geometry = design_curve(pitch, radius, base)
-                found = _look(geometry, _scout(dragon, active), step, active)
+                found = _look(geometry, _scout(dragon, active), step, active, kinks)
                 if progress:
                     progress(f"{problem}: rejected (new peaks); trust region {scale:g}")
             else:
@@ -385,15 +418,27 @@ def optimise_design(
         )
         model = replace(model, passage=_passage(geometry, dragon))
         base_geometry = design_curve(pitch, radius, base)
-        x0 = _guess(model, base_geometry, base, 2.0, list(peaks.values()), dragon)
+        x0 = _guess(model, base_geometry, base, base_top, list(peaks.values()), dragon)
         lbx, ubx, lbg, ubg = model.bounds()
         _trust_region(model, lbx, ubx, base, list(peaks.values()), scale)
         try:
             bound = np.array([limit_ratio * (1 - BOUND_MARGIN)])
             solution = solver.solve(x0, bound, lbg, ubg, lbx, ubx)
         except SolveError as error:
-            # A tracked moment near a singular chain: try a smaller step from the base.
             exchanges.append({"design": _named(base), "nlp_failed": str(error), "scale": scale})
+            near = _near_kinks(base_geometry, dragon, peaks)
+            if near and tuple(base) not in toggled:
+                # A peak beside a joint: a smooth maximum the step would carry onto the
+                # joint, or a kink whose maximum leaves it. Tracked as the other kind, from
+                # the same base and trust region.
+                kinks = kinks ^ near
+                toggled.add(tuple(base))
+                design, pinned = base, True
+                if progress:
+                    progress(f"{problem}: NLP failed ({error.status}); the peaks of handles "
+                             f"{sorted(near)} change kind")  # fmt: skip
+                continue
+            # A tracked moment near a singular chain: try a smaller step from the base.
             if progress:
                 progress(f"{problem}: NLP failed ({error.status}); trust region {scale / 4:g}")
             scale /= 4
@@ -527,52 +572,42 @@ def pareto_front(
     fastest: DesignOptimum,
     points: int,
     progress: Callable[[str], None] | None = None,
+    ratio_bounds: tuple[float, float] = (0.1, 10.0),
 ) -> list[DesignOptimum | DesignError]:
     """Problem C: the shortest design for ``points`` bounds rho_bar strictly between B and A.
 
-    The epsilon-constraint method, by continuation from A (the bound at the
-    limit): each bound is reached from the previous optimum in steps of at most
-    :data:`FRONT_STEP` in rho_bar, every step an exchange loop started from the
-    step before. If a step stalls, the bound is tried from the default start,
-    then from B's design; if both fail too the last :class:`DesignError` is kept
-    in the list and the next bound continues from the last success. Returned in the order of
-    rising rho_bar (from the B end towards A).
+    The epsilon-constraint method, by continuation from B: the bounds rise from
+    B's rho* towards A's, and each is solved by the exchange loop from the optimum
+    of the bound before (B's design for the first), which is admissible for it. If
+    that loop fails, the bound is tried from the default start, then from B's
+    design; if all fail, the last :class:`DesignError` takes the bound's place in
+    the list. The front is one of local optima: two starts can end at different
+    ones, and the first that converges is kept. Returned in the order of rising
+    rho_bar.
     """
     top, bottom = shortest.peak_ratio, fastest.peak_ratio
     levels = bottom + (top - bottom) * np.linspace(0.0, 1.0, points + 2)[1:-1]
     front: list[DesignOptimum | DesignError] = []
-    level_at, start = top, tuple(shortest.design.values())
-    for level in levels[::-1]:
-        steps = max(1, math.ceil((level_at - level) / FRONT_STEP))
-        try:
-            for bound in np.linspace(level_at, level, steps + 1)[1:]:
-                found = optimise_design(
-                    "shortest", pitch, radius, dragon, float(bound), start, progress=progress
-                )
-                start = tuple(found.design.values())
-        except DesignError:
-            found = _first_success(
-                [
-                    dict(start=None),  # the default start
-                    dict(start=tuple(fastest.design.values())),
-                ],
-                pitch, radius, dragon, float(level), progress,
-            )  # fmt: skip
-            if isinstance(found, DesignError):
-                front.append(found)
-                continue
+    b_design = tuple(fastest.design.values())
+    previous = b_design
+    for level in levels:
+        starts = list(dict.fromkeys([previous, None, b_design]))
+        found = _first_success(starts, pitch, radius, dragon, float(level), progress, ratio_bounds)
         front.append(found)
-        level_at, start = float(level), tuple(found.design.values())
-    return front[::-1]
+        if isinstance(found, DesignOptimum):
+            previous = tuple(found.design.values())
+    return front
 
 
-def _first_success(starts, pitch, radius, dragon, level, progress) -> DesignOptimum | DesignError:
+def _first_success(
+    starts, pitch, radius, dragon, level, progress, ratio_bounds
+) -> DesignOptimum | DesignError:
     """The shortest design at bound ``level`` from the first of ``starts`` that converges."""
     error = DesignError("no start given")
     for start in starts:
         try:
             return optimise_design(
-                "shortest", pitch, radius, dragon, level, start["start"], progress=progress
+                "shortest", pitch, radius, dragon, level, start, ratio_bounds, progress=progress
             )
         except DesignError as failed:
             error = failed
