@@ -37,8 +37,10 @@ from solvers.scenario import DesignSettings, TurnaroundScenario
 from solvers.tasks.turnaround_design import (
     DesignError,
     DesignOptimum,
-    optimise_design,
+    best_of,
+    optimise_or_error,
     pareto_front,
+    start_designs,
 )
 
 AGREEMENT_TOL = 1e-9
@@ -74,9 +76,17 @@ def run(
             f"curve checked independently ({side_by_side})"
         ):
             jobs = {
-                name: pool.submit(
-                    optimise_design, name, limit_ratio=limit_ratio, ratio_bounds=bracket, **common
-                )
+                name: [
+                    pool.submit(
+                        optimise_or_error,
+                        name,
+                        start=start,
+                        limit_ratio=limit_ratio,
+                        ratio_bounds=bracket,
+                        **common,
+                    )  # fmt: skip
+                    for start in _starts(scenario, settings)
+                ]
                 for name in ("fastest", "shortest")
             }
             checked = pool.submit(_evidence, scenario, contest_design, limit_ratio)
@@ -192,9 +202,9 @@ def _solved(jobs: dict, scenario, settings, limit_ratio: float) -> tuple:
         If a loop failed although the grid finds an admissible design.
     """
     found, failures = {}, {}
-    for name, job in jobs.items():
+    for name, started in jobs.items():
         try:
-            found[name] = job.result()
+            found[name] = best_of(name, [job.result() for job in started])
         except DesignError as error:
             failures[name] = error
     fastest = found.get("fastest")
@@ -222,6 +232,15 @@ def _solved(jobs: dict, scenario, settings, limit_ratio: float) -> tuple:
         f"the {len(grid.points)} designs of the independent grid is admissible; a larger "
         "radius, a wider ratio bracket or a higher limit is needed"
     )
+
+
+def _starts(scenario, settings) -> list:
+    """The multi-start's first ``settings.starts`` starts, their ratio clipped into the bracket."""
+    low, high = settings.min_ratio, settings.max_ratio
+    return [
+        None if start is None else (*start[:2], min(max(start[2], low), high))
+        for start in start_designs(scenario.pitch, scenario.radius)[: settings.starts]
+    ]
 
 
 def _geometry(scenario, theta_e, theta_x, ratio) -> TurnaroundGeometry:
@@ -265,8 +284,10 @@ def _section(found: DesignOptimum, scenario, settings, limit_ratio: float) -> di
         "max_head_speed_m_per_s": found.max_head_speed(settings.limit),
         "peaks": found.peaks,
         "active_constraints": found.active,
+        "near_pairs": found.near_pairs,
         "geometry": found.geometry.as_dict(),
         "exchange_rounds": found.exchanges,
+        "multi_start": found.extra.get("starts", []),
         "independent": evidence,
         "independent_minus_nlp_peak_ratio": agreement,
         "seconds": found.seconds,

@@ -99,10 +99,14 @@ class PeakMoment:
 
 @dataclass(frozen=True)
 class NearMoment:
-    """Benches ``pair`` (0-based, non-adjacent) at ``time`` (s), their closest approach."""
+    """Benches ``pair`` (0-based, non-adjacent) at ``time`` (s), their closest approach.
+
+    The NLP is built for the pairs; their moments are its parameters (p), so one
+    build serves every moment the exchange loop proposes for them.
+    """
 
     pair: tuple[int, int]
-    time: float
+    time: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -124,8 +128,8 @@ class DesignNLP:
     """The design NLP and how to read it.
 
     ``x = [d (3); z; one block per peak: u, w, (a), t; one block per near pair:
-    u, angle, offset]``, ``p = [rho_bar]``. The rows are listed in ``row_names``
-    (equalities have lbg = ubg = 0, inequalities ubg = 0).
+    u, angle, offset]``, ``p = [rho_bar; the near pairs' moments]``. The rows are
+    listed in ``row_names`` (equalities have lbg = ubg = 0, inequalities ubg = 0).
     """
 
     nlp: dict
@@ -152,6 +156,15 @@ class DesignNLP:
                 lbx[end], ubx[end] = self.passage
         lbg = np.where(self.equality, 0.0, -np.inf)
         return lbx, ubx, lbg, np.zeros(len(self.row_names))
+
+    def parameters(self, rho_bar: float, nears: tuple[NearMoment, ...] = ()) -> np.ndarray:
+        """p for the bound rho_bar and the near pairs' moments (the pairs of :attr:`nears`)."""
+        if tuple(n.pair for n in nears) != tuple(n.pair for n in self.nears):
+            raise ValueError(
+                f"nears must be moments of the NLP's pairs {[n.pair for n in self.nears]}, "
+                f"got {[n.pair for n in nears]}"
+            )
+        return np.array([rho_bar, *(n.time for n in nears)], float)
 
     def design(self, x: np.ndarray) -> np.ndarray:
         """d = (theta_E, theta_X, k) from a decision vector."""
@@ -210,6 +223,7 @@ def turnaround_design_nlp(
     d = ca.SX.sym("d", 3)
     z = ca.SX.sym("z")
     rho_bar = ca.SX.sym("rho_bar")
+    near_times = ca.SX.sym("t_near", len(nears))
     q = design_path_constants(pitch, d)
     from formulation.turnaround import s_curve
 
@@ -250,7 +264,7 @@ def turnaround_design_nlp(
         xs += [u, angle, offset]
         start += block.size()
         blocks.append(block)
-        add(chain(u, near.time, ca.vertcat(q, 1.0, 0.0)), f"near {j} chain", True)
+        add(chain(u, near_times[j], ca.vertcat(q, 1.0, 0.0)), f"near {j} chain", True)
         x, y = template.point(u, q)
         corners_a = bench_corners((x[i], y[i]), (x[i + 1], y[i + 1]), sub)
         corners_b = bench_corners((x[k], y[k]), (x[k + 1], y[k + 1]), sub)
@@ -270,7 +284,8 @@ def turnaround_design_nlp(
         f = z
     if passage is None:
         passage = (0.0, 20.0 + dragon.total_link_length)
-    nlp = {"x": ca.vertcat(*xs), "p": rho_bar, "f": f, "g": ca.vertcat(*rows)}
+    nlp = {"x": ca.vertcat(*xs), "p": ca.vertcat(rho_bar, near_times), "f": f,
+           "g": ca.vertcat(*rows)}  # fmt: skip
     functions = {
         "length": ca.Function("length", [d], [length]),
         "constants": ca.Function("constants", [d], [q]),

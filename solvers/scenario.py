@@ -572,6 +572,17 @@ class DesignSettings:
             kind=int,
         ),
     )
+    starts: int = field(
+        default=1,
+        metadata=spec(
+            "starts of the multi-start of A and B: 1 the symmetric curve on the disc's boundary, "
+            "2 also entering 1 rad deeper, 3 also exiting 1 rad deeper; the best is kept",
+            low=1,
+            high=3,
+            low_open=False,
+            kind=int,
+        ),
+    )
     min_ratio: float = field(
         default=0.1,
         metadata=spec("smallest arc ratio k = r1 / r2 the designs may use", "", 0.0, 100.0),

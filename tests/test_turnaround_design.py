@@ -151,6 +151,19 @@ def test_a_ratio_bracket_must_be_ordered_and_nothing_is_written(tmp_path, capsys
     assert not out.exists()
 
 
+def _near_pair_is_held(found: dict) -> None:
+    """The NLP held a separating line for the independent check's nearest pair if it is
+    within NEAR_PAIR, and those rows are inactive (the pair is far from touching)."""
+    from solvers.tasks.turnaround_design import NEAR_PAIR
+
+    independent = found["independent"]
+    pairs = [near["pair"] for near in found["near_pairs"]]
+    if independent["min_gap"] <= NEAR_PAIR:
+        assert independent["min_gap_pair"] in pairs, (pairs, independent["min_gap_pair"])
+    assert all(near["multiplier"] <= 1e-8 for near in found["near_pairs"])
+    assert independent["min_gap"] > 0.1
+
+
 def _answers(value):
     """A design.json without its wall times (keys with "seconds" in their names)."""
     if isinstance(value, dict):
@@ -180,6 +193,9 @@ def test_design_answers_do_not_depend_on_the_workers(tmp_path) -> None:
     one, two = (_answers(s) for s in summaries)
     assert one["fastest"] == two["fastest"] and one["shortest"] == two["shortest"]
     assert one["pareto_front"] == two["pareto_front"]
+    # A's nearest pair (the head and bench 7, about 0.2 m apart) is one of the NLP's.
+    assert one["shortest"]["independent"]["min_gap"] < 0.5
+    _near_pair_is_held(one["shortest"])
     # The front's point lies between B and A, and the independent peak search agrees with it.
     b, point, a = one["pareto_front"]
     assert b["peak_speed_ratio"] < point["peak_speed_ratio"] < a["peak_speed_ratio"]
@@ -203,6 +219,7 @@ def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
 
     out = tmp_path / "design"
     args = ["design", "--n-benches", "12", "--pareto-points", "0", "--grid-levels", "1"]
+    args += ["--starts", "3"]
     args += ["--quiet", "--out", str(out)]
     assert main(args) == 0
     for name in ("design.json", "design_curves.png", "design_pareto.png", "design_viewer.html"):
@@ -215,6 +232,12 @@ def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
         assert abs(independent["peak_ratio"] - found["peak_speed_ratio"]) <= 1e-9
         assert independent["certificate"]["contact"] is False
         assert independent["max_radius"] <= RADIUS + 1e-9
+        # The multi-start kept its best local optimum.
+        tried = [start for start in found["multi_start"] if "failed" not in start]
+        assert len(found["multi_start"]) == 3 and tried
+        key = "length_m" if found is shortest else "peak_speed_ratio"
+        assert found[key] == min(start[key] for start in tried)
+        _near_pair_is_held(found)
         # The grid and the perturbations found nothing better (the run raises otherwise).
         assert found["perturbations"]["locally_optimal"]
         assert found["brute_force_grid"]["full_checks"] >= 1

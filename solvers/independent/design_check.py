@@ -608,6 +608,20 @@ def _smallest_gap(x: np.ndarray, y: np.ndarray, dragon: BenchGeometry) -> _Gaps:
     return gaps
 
 
+def nearest_pair(
+    x: np.ndarray, y: np.ndarray, dragon: BenchGeometry, near: float = NEAR_GAP
+) -> tuple[tuple[int, int], int, float] | None:
+    """((i, j), sample, gap): the non-adjacent pair with the smallest exact gap over the samples.
+
+    Handle positions ``x``, ``y`` of shape (handles, samples); None if no pair
+    comes within ``near`` (m). Overlapping pairs have negative gaps.
+    """
+    gaps = _sampled_gaps(np.asarray(x, float), np.asarray(y, float), dragon, near)
+    if gaps.min_gap is None:
+        return None
+    return gaps.pair, gaps.index, gaps.min_gap
+
+
 def _sampled_gaps(
     x: np.ndarray, y: np.ndarray, dragon: BenchGeometry, near: float, exact: bool = True
 ) -> _Gaps:

@@ -37,12 +37,14 @@ from formulation.turnaround_design import (
     DESIGN_NAMES,
     JOINTS,
     DesignNLP,
+    NearMoment,
     PeakMoment,
     prefix_dragon,
     turnaround_design_nlp,
 )
 from solvers.independent import turnaround_reference as reference
-from solvers.independent.design_check import find_jump
+from solvers.independent.design_check import find_jump, nearest_pair
+from solvers.independent.rectangles import bench_corners
 from solvers.independent.speed_peak import peak_search
 from solvers.numerics.ipopt import IpoptProblem, IpoptSettings, SolveError
 from solvers.tasks.turnaround import reference_curve
@@ -61,6 +63,9 @@ MAX_EXCHANGES = 60
 SCOUT_BENCHES = 30
 """The exchange rounds scan the first this many benches (and every tracked handle); the
 whole dragon is scanned before the loop may stop, and adds what the scout missed."""
+NEAR_PAIR = 0.5
+"""The scan's closest non-adjacent pair enters the NLP (a separating line at its moment)
+when its sampled gap is below this (m)."""
 SCAN_STEP = 0.05
 """Grid step (s at 1 m/s) of the scan of the passage."""
 TIE_MOMENT = 1e-6
@@ -119,6 +124,9 @@ class DesignOptimum:
         Rounds of the exchange loop, with the scan's peak at each design.
     seconds
         Wall time.
+    near_pairs
+        The near pairs whose separating lines the NLP held: pair, moment (s),
+        the line (angle, offset) and the largest multiplier of its rows.
     """
 
     problem: str
@@ -131,6 +139,7 @@ class DesignOptimum:
     exchanges: list[dict]
     seconds: float = 0.0
     extra: dict = field(default_factory=dict)
+    near_pairs: list[dict] = field(default_factory=list)
 
     def max_head_speed(self, limit: float) -> float:
         """v* = limit / rho* (m/s)."""
@@ -153,6 +162,7 @@ class _Scan:
     times: np.ndarray
     ratios: np.ndarray  # handles x times
     spikes: tuple[tuple[int, float], ...]  # (handle, moment) where u moves too fast between samples
+    near: NearMoment | None  # the non-adjacent pair closest at the samples, within NEAR_PAIR
 
 
 def _scan(geometry: TurnaroundGeometry, dragon: Dragon, step: float) -> _Scan:
@@ -165,10 +175,10 @@ def _scan(geometry: TurnaroundGeometry, dragon: Dragon, step: float) -> _Scan:
     curve = reference_curve(geometry)
     times = np.arange(*_passage(geometry, dragon), step)
     try:
-        u = reference.chain(curve, dragon.link_lengths, times, 1.0)
+        u, x, y, rates = reference.chain_with_rates(curve, dragon.link_lengths, times, 1.0)
     except RuntimeError as error:
         raise _IrregularError(str(error)) from error
-    ratios = reference.rigid_bench_speeds(curve, u, 1.0)
+    ratios = np.abs(rates)
     spikes = _spikes(times, u, ratios)
     try:
         jump = find_jump(curve, dragon.link_lengths, times, u, ratios)
@@ -178,7 +188,9 @@ def _scan(geometry: TurnaroundGeometry, dragon: Dragon, step: float) -> _Scan:
         raise _IrregularError(
             f"handle {jump.handle} jumps by {jump.size:.3g} m near t = {jump.time:.9g} s"
         )
-    return _Scan(curve, times, ratios, spikes)
+    closest = nearest_pair(x, y, dragon, NEAR_PAIR)
+    near = None if closest is None else NearMoment(closest[0], float(times[closest[1]]))
+    return _Scan(curve, times, ratios, spikes, near)
 
 
 def _spikes(times: np.ndarray, u: np.ndarray, ratios: np.ndarray) -> tuple:
@@ -271,11 +283,14 @@ class _IrregularError(RuntimeError):
     """A design's chain has no transversal root somewhere (the message says where)."""
 
 
-def _look(geometry, dragon, step, keep, kinks) -> list[tuple[PeakMoment, float, float]]:
-    """Scan and zoom a design; :class:`_IrregularError` if the numpy chain fails anywhere."""
+def _look(geometry, dragon, step, keep, kinks) -> tuple[list, tuple[NearMoment, ...]]:
+    """The peaks to track and the near pair of a design (:func:`_candidates`, :func:`_scan`).
+
+    Raises :class:`_IrregularError` if the numpy chain fails anywhere.
+    """
     scan = _scan(geometry, dragon, step)
     try:
-        return _candidates(scan, dragon, step, keep, kinks)
+        return _candidates(scan, dragon, step, keep, kinks), (scan.near,) if scan.near else ()
     except RuntimeError as error:
         raise _IrregularError(str(error)) from error
 
@@ -309,13 +324,26 @@ def _tied(moment: float, ratio: float, other: float, value: float) -> bool:
 
 
 def _guess(model: DesignNLP, geometry: TurnaroundGeometry, design, z, moments, dragon):
-    """x0 from the numpy solver's chain at each peak's moment (rates by the rigid-bench rule)."""
+    """x0 from the numpy solver's chain at each block's moment.
+
+    A peak's rates come from the rigid-bench rule; a near pair's line is the
+    best of a grid of directions (:func:`_line_guess`).
+    """
     curve = reference_curve(geometry)
     x0 = np.zeros(model.n_x)
     x0[:3], x0[3] = design, z
     h = 1e-5
+    nears = iter(model.nears)
     for block, moment in zip(model.blocks, moments, strict=True):
         links = dragon.link_lengths[: block.n_handles - 1]
+        if block.kind == "near":
+            u, x, y, _ = reference.chain_with_rates(curve, links, np.array([moment]), 1.0)
+            s, n = block.start, block.n_handles
+            x0[s : s + n] = u[:, 0]
+            corners = bench_corners(x[:, 0], y[:, 0], dragon)
+            i, k = next(nears).pair
+            x0[s + n], x0[s + n + 1] = _line_guess(corners[i], corners[k])
+            continue
         times = np.array([moment, moment - h, moment + h])
         u = reference.chain(curve, links, times, 1.0)
         s, n = block.start, block.n_handles
@@ -326,6 +354,21 @@ def _guess(model: DesignNLP, geometry: TurnaroundGeometry, design, z, moments, d
             x0[s + 2 * n : s + 3 * n] = (rates[:, 2] - rates[:, 1]) / (2 * h)
         x0[s + block.size() - 1] = moment
     return x0
+
+
+LINE_DIRECTIONS = np.linspace(0.0, 2 * np.pi, 720, endpoint=False)
+
+
+def _line_guess(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """(angle, offset) of the line of :data:`LINE_DIRECTIONS` that best separates corners a, b.
+
+    The normal points from A to B, as in ``formulation.benches.separation``; the
+    offset lies halfway between the two rectangles' supports.
+    """
+    normals = np.stack([np.cos(LINE_DIRECTIONS), np.sin(LINE_DIRECTIONS)])
+    ahead, behind = (b @ normals).min(axis=0), (a @ normals).max(axis=0)
+    k = int(np.argmax(ahead - behind))
+    return float(LINE_DIRECTIONS[k]), float(0.5 * (ahead[k] + behind[k]))
 
 
 def optimise_design(
@@ -369,11 +412,13 @@ def optimise_design(
     kinks: frozenset[int] = frozenset()  # handles whose near-joint peaks are kinks
     toggled: set[tuple] = set()  # the bases at which a failure has changed their kind
     base_top = math.inf
-    solved = (None, None)  # the last successful solve: its model and solution
+    solved = (None, None, ())  # the last successful solve: its model, solution and near pairs
+    base_nears: tuple[NearMoment, ...] = ()
+    use_nears = False  # the near pairs join once the peaks agree (they do not steer the path)
     for _ in range(MAX_EXCHANGES):
         geometry = design_curve(pitch, radius, design)
         try:
-            found = _look(geometry, _scout(dragon, active), step, active, kinks)
+            found, nears = _look(geometry, _scout(dragon, active), step, active, kinks)
             if (
                 z is not None
                 and not pinned
@@ -381,7 +426,7 @@ def optimise_design(
             ):
                 # The scout saw nothing new and the step was free: the loop may stop, once
                 # the whole dragon agrees.
-                found = _look(geometry, dragon, step, active, kinks)
+                found, nears = _look(geometry, dragon, step, active, kinks)
         except _IrregularError as error:  # the chain has no transversal root somewhere
             exchanges.append({"design": _named(design), "irregular": str(error)})
             if base is None:
@@ -399,31 +444,38 @@ def optimise_design(
             if progress:
                 progress(f"{problem}: design {np.round(design, 6).tolist()}, rho* {top:.9f}")
             if z is not None and top <= z * (1 + EXCHANGE_TOL) + 1e-12 and not pinned:
-                return _optimum(problem, *solved, geometry, exchanges, started)
+                held = {near.pair for near in solved[2]}
+                if all(near.pair in held for near in nears):
+                    return _optimum(problem, *solved, geometry, exchanges, started)
+                # The peaks agree: one more solve, with the near pairs' separating lines.
+                use_nears = True
             learned = frozenset(peak.handle for peak, _, _ in found)
             if base is not None and _worse(problem, top, base_top, limit_ratio):
                 # New peaks rose above what the NLP saw: back to the base, with them tracked.
                 active, design, scale, pinned = active | learned, base, scale / 4, True
                 geometry = design_curve(pitch, radius, base)
-                found = _look(geometry, _scout(dragon, active), step, active, kinks)
+                found, nears = _look(geometry, _scout(dragon, active), step, active, kinks)
                 if progress:
                     progress(f"{problem}: rejected (new peaks); trust region {scale:g}")
             else:
                 if base is not None and pinned:
                     scale = min(1.0, 2 * scale)  # accepted: let the region grow again
             peaks = {peak: moment for peak, moment, _ in found}
-            base, base_top = design, max(ratio for _, _, ratio in found)
+            base, base_top, base_nears = design, max(ratio for _, _, ratio in found), nears
+        held = base_nears if use_nears else ()
+        pairs = tuple(NearMoment(near.pair) for near in held)
         model, solver = _design_solver(
-            pitch, radius, dragon, tuple(peaks), objective, tuple(ratio_bounds)
+            pitch, radius, dragon, tuple(peaks), pairs, objective, tuple(ratio_bounds)
         )
         model = replace(model, passage=_passage(geometry, dragon))
         base_geometry = design_curve(pitch, radius, base)
-        x0 = _guess(model, base_geometry, base, base_top, list(peaks.values()), dragon)
+        moments = [*peaks.values(), *(near.time for near in held)]
+        x0 = _guess(model, base_geometry, base, base_top, moments, dragon)
         lbx, ubx, lbg, ubg = model.bounds()
         _trust_region(model, lbx, ubx, base, list(peaks.values()), scale)
         try:
-            bound = np.array([limit_ratio * (1 - BOUND_MARGIN)])
-            solution = solver.solve(x0, bound, lbg, ubg, lbx, ubx)
+            p = model.parameters(limit_ratio * (1 - BOUND_MARGIN), held)
+            solution = solver.solve(x0, p, lbg, ubg, lbx, ubx)
         except SolveError as error:
             exchanges.append({"design": _named(base), "nlp_failed": str(error), "scale": scale})
             near = _near_kinks(base_geometry, dragon, peaks)
@@ -449,7 +501,7 @@ def optimise_design(
                 ) from error
             design, pinned = base, True
             continue
-        solved = (model, solution)
+        solved = (model, solution, held)
         design = model.design(solution.x)
         z = max(_tracked_ratios(model, solution.x))
         pinned = _pinned(solution.x, lbx, ubx, model)
@@ -464,14 +516,14 @@ def optimise_design(
 
 
 @functools.lru_cache(maxsize=64)
-def _design_solver(pitch, radius, dragon, peaks, objective, ratio_bounds):
+def _design_solver(pitch, radius, dragon, peaks, pairs, objective, ratio_bounds):
     """The design NLP for a set of tracked peaks, and its Ipopt solver, built once.
 
     The exchange loop returns to a set of peaks it has solved before (after a
     rejected step, and from one bound of the front to the next); building the
     NLP's derivatives takes longer than most of its solves.
     """
-    model = turnaround_design_nlp(pitch, radius, dragon, peaks, (), objective, ratio_bounds)
+    model = turnaround_design_nlp(pitch, radius, dragon, peaks, pairs, objective, ratio_bounds)
     settings = IpoptSettings(max_iter=150, tol=1e-12, extra=NO_BOUND_RELAXATION)
     return model, IpoptProblem(model.nlp, settings, "design")
 
@@ -513,9 +565,25 @@ def _trust_region(model: DesignNLP, lbx, ubx, design, moments, scale: float) -> 
             lbx[end], ubx[end] = moment - MOMENT_WINDOW, moment + MOMENT_WINDOW
 
 
-def _optimum(problem, model, solution, geometry, exchanges, started):
+def _optimum(problem, model, solution, nears, geometry, exchanges, started):
     lam = solution.lam_g
     names = np.array(model.row_names)
+    near_rows = []
+    for j, near in enumerate(nears):
+        i, k = near.pair
+        rows = names == f"near {j} benches {i}-{k}"
+        near_rows.append(
+            {
+                "pair": [i, k],
+                "moment_s": near.time,
+                "separating_line": {
+                    key: float(v)
+                    for key, v in model.block_values(solution.x, len(model.peaks) + j).items()
+                    if key in ("angle", "offset")
+                },
+                "multiplier": float(np.max(np.abs(lam[rows]))),
+            }
+        )
     peak_rows = []
     for j, peak in enumerate(model.peaks):
         values = model.block_values(solution.x, j)
@@ -532,7 +600,9 @@ def _optimum(problem, model, solution, geometry, exchanges, started):
         )
     active = []
     for name in dict.fromkeys(model.row_names):
-        if name.startswith("peak ") and ("chain" in name or "rates" in name or "accel" in name):
+        if name.startswith(("peak ", "near ")) and (
+            "chain" in name or "rates" in name or "accel" in name
+        ):
             continue
         mult = float(np.max(np.abs(lam[names == name])))
         if mult > MULTIPLIER_TOL and not name.startswith("peak "):
@@ -561,7 +631,51 @@ def _optimum(problem, model, solution, geometry, exchanges, started):
         exchanges=exchanges,
         seconds=time.perf_counter() - started,
         extra={"objective": solution.objective},
+        near_pairs=near_rows,
     )
+
+
+def start_designs(pitch: float, radius: float) -> tuple[tuple[float, float, float] | None, ...]:
+    """The starts of the multi-start: the default, entering 1 rad deeper, exiting 1 rad deeper.
+
+    The design problems are not convex: from the symmetric start the loop's
+    first step decides whether the entry or the exit moves in, and the two lead
+    to different local optima.
+    """
+    top = radius / (pitch / (2 * math.pi))
+    return (None, (top - 1.0, top, 1.0), (top, top - 1.0, 1.0))
+
+
+def best_of(problem: str, found: list[DesignOptimum | DesignError]) -> DesignOptimum:
+    """The best of the multi-start's local optima (shortest L for A, smallest rho* for B).
+
+    The others are recorded in the winner's ``extra["starts"]``.
+
+    Raises
+    ------
+    DesignError
+        If no start converged (with every start's failure).
+    """
+    solved = [f for f in found if isinstance(f, DesignOptimum)]
+    if not solved:
+        raise DesignError(f"the {problem} design failed from every start: " + "; ".join(
+            str(f) for f in found))  # fmt: skip
+    key = (lambda f: f.length) if problem == "shortest" else (lambda f: f.peak_ratio)
+    best = min(solved, key=key)
+    starts = [
+        {"failed": str(f)} if isinstance(f, DesignError) else
+        {"design": f.design, "length_m": f.length, "peak_speed_ratio": f.peak_ratio}
+        for f in found
+    ]  # fmt: skip
+    return replace(best, extra={**best.extra, "starts": starts})
+
+
+def optimise_or_error(*args, **kwargs) -> DesignOptimum | DesignError:
+    """:func:`optimise_design`, its :class:`DesignError` returned rather than raised."""
+    try:
+        return optimise_design(*args, **kwargs)
+    except DesignError as error:
+        return error
 
 
 def pareto_front(
