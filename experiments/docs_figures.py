@@ -2,7 +2,9 @@
 
 ``python -m experiments.docs_figures [--results DIR]`` copies every figure that
 ``docs/`` shows from a results directory written by ``bench-dragon all`` (run
-it first) and the concept diagrams it draws itself (``experiments.concept_diagrams``),
+it first), its ``design`` subdirectory written by ``bench-dragon design --out
+DIR/design`` (chapter 6's figures), and the concept diagrams it draws itself
+(``experiments.concept_diagrams``),
 so no figure in the docs is drawn by hand. A figure the docs show that no script
 wrote is an error. It also writes the interactive viewers the docs embed.
 """
@@ -35,15 +37,21 @@ def refresh(results: Path, docs: Path = DOCS) -> list[str]:
     from experiments.concept_diagrams import draw_all
 
     draw_all(results)  # the concept diagrams need no run: drawn fresh into the results
-    missing = sorted(name for name in figures_shown(docs) if not (results / name).is_file())
+    found = {}
+    for folder in (results, results / "design"):
+        found.update(
+            {name: folder / name for name in figures_shown(docs) if (folder / name).is_file()}
+        )
+    missing = sorted(set(figures_shown(docs)) - set(found))
     if missing:
         raise FileNotFoundError(
             f"results must hold every figure the docs show; {results} lacks {', '.join(missing)} "
-            "(run `bench-dragon all --out` into it first)"
+            "(run `bench-dragon all --out` into it first, and `bench-dragon design --out` into "
+            "its design subdirectory)"
         )
-    names = sorted(figures_shown(docs))
+    names = sorted(found)
     for name in names:
-        shutil.copyfile(results / name, docs / "figures" / name)
+        shutil.copyfile(found[name], docs / "figures" / name)
     return names
 
 
