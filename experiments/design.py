@@ -72,8 +72,7 @@ def run(
     side_by_side = f"{settings.workers} process{'es' if settings.workers > 1 else ''}"
     with _executor(settings.workers) as pool:
         with progress.step(
-            f"problems B (fastest) and A (shortest) by the exchange loop, and the contest's "
-            f"curve checked independently ({side_by_side})"
+            f"problems B (fastest) and A (shortest) by the exchange loop ({side_by_side})"
         ):
             jobs = {
                 name: [
@@ -91,10 +90,10 @@ def run(
             }
             checked = pool.submit(_evidence, scenario, contest_design, limit_ratio)
             fastest, shortest = _solved(jobs, scenario, settings, limit_ratio)
-            contest = checked.result()
         with progress.step(
-            f"problem C: {settings.pareto_points} bounds of the front, and B and A checked: "
-            f"peak search, gaps, certificate over the passage ({side_by_side})"
+            f"problem C: {settings.pareto_points} bounds of the front, each checked by the peak "
+            f"search and sampled gaps; the contest's curve, B and A checked: peak search, gaps, "
+            f"certificate over the passage ({side_by_side})"
         ):
             front_job = pool.submit(
                 pareto_front,
@@ -108,8 +107,13 @@ def run(
                 name: pool.submit(_section, found, scenario, settings, limit_ratio)
                 for name, found in (("fastest", fastest), ("shortest", shortest))
             }
+            point_jobs = [
+                pool.submit(_front_point, item, scenario, settings, limit_ratio)
+                for item in front_job.result()
+            ]
             results = {name: job.result() for name, job in checks.items()}
-            front = front_job.result()
+            contest = checked.result()
+            points = [job.result() for job in point_jobs]
         if settings.grid_levels:
             with progress.step(f"B and A: brute-force grid and perturbations ({side_by_side})"):
                 jobs = {
@@ -118,11 +122,6 @@ def run(
                 }
                 for name, job in jobs.items():
                     results[name].update(job.result())
-        with progress.step("checking the front's points: peak search and sampled gaps"):
-            point_jobs = [
-                pool.submit(_front_point, item, scenario, settings, limit_ratio) for item in front
-            ]
-            points = [job.result() for job in point_jobs]
     summary = {
         "task": "design",
         "scenario": BY_NAME["design"].section(scenario, settings),

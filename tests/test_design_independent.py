@@ -272,6 +272,32 @@ def test_sampled_gap_is_the_all_pairs_minimum(contest_curve_small):
     assert not contest_curve_small.sampled_contact
 
 
+def test_near_pairs_are_every_pair_the_brute_force_sees_within_reach():
+    """near_pairs against all pairs at all samples by the exact polygon distance.
+
+    Every pair whose smallest gap over the samples is within reach is reported,
+    with that gap and a sample where it occurs, nearest first.
+    """
+    curve = ref.construct_s_curve(PITCH, RADIUS, 2.0)
+    times = np.arange(0.0, 40.0, 0.05)
+    u = ref.chain(curve, SMALL.link_lengths, times, 1.0)
+    x, y = ref.points(curve, u)
+    corners = bench_corners(x, y, SMALL)
+    i, j = np.triu_indices(SMALL.n_benches, 2)
+    gaps = signed_distance(corners[i], corners[j]).distance  # (pairs, times)
+    smallest = {(int(a), int(b)): float(g) for a, b, g in zip(i, j, gaps.min(axis=1), strict=True)}
+    near = 2.0
+    found = dc.near_pairs(x, y, SMALL, near, most=100)
+    assert found, "the contest's curve brings benches of the small dragon within 2 m"
+    within = {pair: g for pair, g in smallest.items() if g <= near}
+    assert {pair for pair, _, _ in found} == set(within)
+    for pair, sample, gap in found:
+        assert gap == pytest.approx(within[pair], abs=1e-12)
+        assert gaps[list(smallest).index(pair), sample] == pytest.approx(gap, abs=1e-12)
+    assert found[0][0] == min(smallest, key=smallest.get)
+    assert [g for _, _, g in found] == sorted(g for _, _, g in found)
+
+
 def test_a_crossing_design_shows_its_contact():
     """Entering deep inside and leaving at the boundary: arc 1 crosses the in-spiral's next turn."""
     dragon = Dragon(n_benches=14)
@@ -547,3 +573,31 @@ def test_certificate_agrees_with_the_sampled_gap():
     certificate = check.certificate
     assert not certificate["contact"] and 0 < certificate["min_gap_bound"] <= check.min_gap
     assert check.min_gap - certificate["min_gap_bound"] < 0.01
+
+
+def test_approaching_an_irregular_design_the_peak_ratio_grows_without_bound():
+    """Symmetric k = 2 curves entering ever deeper below the arc-fit limit (15.8242 rad).
+
+    r2 falls towards where the head's 2.86 m link can no longer be a chord of arc 2
+    while its rear handle is on arc 1: the denominator of the rigid-bench rule for
+    handle 1 goes to zero there (docs chapter 6, section 2.4 and Exercise 2). The
+    independent peak search over the head's passage sees handle 1's largest ratio
+    rise steeply, and the product with the rule's denominator stays its numerator.
+    """
+    from solvers.independent.speed_peak import peak_search
+
+    peaks = []
+    for theta in (15.8242, 15.81, 15.80, 15.79):
+        curve = ref.construct_s_curve(PITCH, RADIUS, 2.0, theta)
+        links = CONTEST_DRAGON.link_lengths[:1]
+        found = peak_search(curve, links, (0.0, curve.length + 3.0), 0.01, handles=[1])
+        peaks.append(found.ratio)
+        # The rule at the peak: rho_1 = cos a_0 / cos b_0, with the bench direction e_0.
+        u = ref.chain(curve, links, np.array([found.time]), 1.0)[:, 0]
+        x, y = ref.points(curve, u)
+        tx, ty = ref.tangents(curve, u)
+        e = np.array([x[0] - x[1], y[0] - y[1]]) / math.hypot(x[0] - x[1], y[0] - y[1])
+        cos_a, cos_b = -(tx[0] * e[0] + ty[0] * e[1]), -(tx[1] * e[0] + ty[1] * e[1])
+        assert abs(cos_a / cos_b) == pytest.approx(found.ratio, rel=1e-9)
+    assert all(later > earlier for earlier, later in zip(peaks, peaks[1:], strict=False))
+    assert peaks[0] > 2.0 and peaks[-1] > 5 * peaks[0], peaks

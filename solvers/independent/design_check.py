@@ -130,6 +130,8 @@ larger sampled speed at its ends plus _JUMP_SLACK (m/s): smooth peaks do not do 
 the sampling the scan uses; the bisection then decides."""
 _JUMP_RESOLUTION = 1e-9
 _MAX_SUSPECTS = 8
+_EXACT_CHUNK = 20_000
+"""Entries per call of the exact polygon distance in :func:`near_pairs` (bounds the memory)."""
 _JUMP_TRACE = 1000
 """Sphere-tracing steps per handle inside a suspected jump: a chain that needs more is
 at a fold (regular chains at ratios up to 60 need under 2,000 steps in all, Newton's
@@ -622,19 +624,49 @@ def nearest_pair(
     return gaps.pair, gaps.index, gaps.min_gap
 
 
-def _sampled_gaps(
-    x: np.ndarray, y: np.ndarray, dragon: BenchGeometry, near: float, exact: bool = True
-) -> _Gaps:
-    """Smallest exact gap of non-adjacent benches over the samples (columns of x, y).
+def near_pairs(
+    x: np.ndarray, y: np.ndarray, dragon: BenchGeometry, near: float = NEAR_GAP, most: int = 8
+) -> list[tuple[tuple[int, int], int, float]]:
+    """Every non-adjacent pair within ``near`` (m) at some sample: ((i, j), sample, gap).
 
-    Only (pair, sample) entries whose circle bound is at most ``near`` are
-    examined (:func:`_block_candidates`), so the result is exact if it is at most
-    ``near``, and None if no pair comes that close. On them the separating-axis
-    value s decides overlap (s <= 0, then the signed distance is s), and bounds
-    the signed distance from below otherwise: the exact signed distance is
-    computed in increasing order of s until s exceeds the smallest one found.
-    With ``exact`` False only the first overlap is looked for (and the scan stops
-    at the first block of samples that has one).
+    Each pair at its sample of smallest exact gap, nearest first, at most
+    ``most``. Exact: a sample where a pair is within ``near`` has a
+    separating-axis value s (a lower bound of the gap) within ``near`` too, so it
+    is among the entries; each pair's exact gap at its entry of smallest s bounds
+    its minimum from above, and only the entries whose s is below that bound can
+    hold a smaller gap, so only they are computed exactly.
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    entries = _entries(x, y, dragon, near, exact=True)
+    if entries is None:
+        return []
+    s, a, b, t = entries
+    order = np.lexsort((s, b, a))  # by pair, then by s
+    s, a, b, t = s[order], a[order], b[order], t[order]
+    first = np.ones(a.size, dtype=bool)
+    first[1:] = (a[1:] != a[:-1]) | (b[1:] != b[:-1])
+    pair_of = np.cumsum(first) - 1  # each entry's pair, numbered in order
+    bound = _exact_gaps(x, y, dragon, a[first], b[first], t[first])
+    gap, sample = bound.copy(), t[first].copy()
+    rest = np.flatnonzero(~first & (s < bound[pair_of]))
+    for k in range(0, rest.size, _EXACT_CHUNK):
+        chunk = rest[k : k + _EXACT_CHUNK]
+        exact = _exact_gaps(x, y, dragon, a[chunk], b[chunk], t[chunk])
+        for entry, value in zip(chunk.tolist(), exact.tolist(), strict=True):
+            if value < gap[pair_of[entry]]:
+                gap[pair_of[entry]], sample[pair_of[entry]] = value, t[entry]
+    found = sorted(
+        (float(g), (int(i), int(j)), int(k))
+        for g, i, j, k in zip(gap, a[first], b[first], sample, strict=True)
+    )
+    return [(pair, k, g) for g, pair, k in found if g <= near][:most]
+
+
+def _entries(x, y, dragon, near: float, exact: bool) -> tuple[np.ndarray, ...] | None:
+    """(s, bench a, bench b, sample) of every entry whose separating-axis value is <= ``near``.
+
+    None if there is none. With ``exact`` False the scan stops at the first
+    block of samples that has an overlap (s <= 0).
     """
     frames = bench_frames(x, y, dragon)
     half_u = frames.half_u.max(axis=1)
@@ -655,10 +687,29 @@ def _sampled_gaps(
         if not exact and np.any(s <= 0):
             break
     if not kept:
+        return None
+    entries = tuple(np.concatenate(part) for part in zip(*kept, strict=True))
+    return entries if entries[0].size else None
+
+
+def _sampled_gaps(
+    x: np.ndarray, y: np.ndarray, dragon: BenchGeometry, near: float, exact: bool = True
+) -> _Gaps:
+    """Smallest exact gap of non-adjacent benches over the samples (columns of x, y).
+
+    Only (pair, sample) entries whose circle bound is at most ``near`` are
+    examined (:func:`_block_candidates`), so the result is exact if it is at most
+    ``near``, and None if no pair comes that close. On them the separating-axis
+    value s decides overlap (s <= 0, then the signed distance is s), and bounds
+    the signed distance from below otherwise: the exact signed distance is
+    computed in increasing order of s until s exceeds the smallest one found.
+    With ``exact`` False only the first overlap is looked for (and the scan stops
+    at the first block of samples that has one).
+    """
+    entries = _entries(x, y, dragon, near, exact)
+    if entries is None:
         return _Gaps(None, None, None, None)
-    s, a, b, t = (np.concatenate(part) for part in zip(*kept, strict=True))
-    if s.size == 0:
-        return _Gaps(None, None, None, None)
+    s, a, b, t = entries
     if np.any(s <= 0):  # overlaps: the deepest is the smallest signed distance, exactly
         j = int(np.argmin(s))
         return _Gaps(float(s[j]), (int(a[j]), int(b[j])), int(t[j]), int(t[s <= 0].min()))

@@ -43,7 +43,7 @@ from formulation.turnaround_design import (
     turnaround_design_nlp,
 )
 from solvers.independent import turnaround_reference as reference
-from solvers.independent.design_check import find_jump, nearest_pair
+from solvers.independent.design_check import find_jump, near_pairs
 from solvers.independent.rectangles import bench_corners
 from solvers.independent.speed_peak import peak_search
 from solvers.numerics.ipopt import IpoptProblem, IpoptSettings, SolveError
@@ -64,8 +64,8 @@ SCOUT_BENCHES = 30
 """The exchange rounds scan the first this many benches (and every tracked handle); the
 whole dragon is scanned before the loop may stop, and adds what the scout missed."""
 NEAR_PAIR = 0.5
-"""The scan's closest non-adjacent pair enters the NLP (a separating line at its moment)
-when its sampled gap is below this (m)."""
+"""Every non-adjacent pair whose sampled gap is below this (m) enters the NLP, with a
+separating line at the moment of its closest sample (at most 8, the nearest)."""
 SCAN_STEP = 0.05
 """Grid step (s at 1 m/s) of the scan of the passage."""
 TIE_MOMENT = 1e-6
@@ -162,10 +162,10 @@ class _Scan:
     times: np.ndarray
     ratios: np.ndarray  # handles x times
     spikes: tuple[tuple[int, float], ...]  # (handle, moment) where u moves too fast between samples
-    near: NearMoment | None  # the non-adjacent pair closest at the samples, within NEAR_PAIR
+    nears: tuple[NearMoment, ...]  # the non-adjacent pairs within NEAR_PAIR at the samples
 
 
-def _scan(geometry: TurnaroundGeometry, dragon: Dragon, step: float) -> _Scan:
+def _scan(geometry: TurnaroundGeometry, dragon: Dragon, step: float, pairs: bool) -> _Scan:
     """The ratios on the grid; :class:`_IrregularError` if the chain jumps between samples.
 
     A jump of a handle's nearest root between two samples (found by bisection
@@ -188,9 +188,12 @@ def _scan(geometry: TurnaroundGeometry, dragon: Dragon, step: float) -> _Scan:
         raise _IrregularError(
             f"handle {jump.handle} jumps by {jump.size:.3g} m near t = {jump.time:.9g} s"
         )
-    closest = nearest_pair(x, y, dragon, NEAR_PAIR)
-    near = None if closest is None else NearMoment(closest[0], float(times[closest[1]]))
-    return _Scan(curve, times, ratios, spikes, near)
+    nears = ()
+    if pairs:  # only the loop's last solves hold them (see optimise_design)
+        nears = tuple(
+            NearMoment(pair, float(times[k])) for pair, k, _ in near_pairs(x, y, dragon, NEAR_PAIR)
+        )
+    return _Scan(curve, times, ratios, spikes, nears)
 
 
 def _spikes(times: np.ndarray, u: np.ndarray, ratios: np.ndarray) -> tuple:
@@ -283,14 +286,14 @@ class _IrregularError(RuntimeError):
     """A design's chain has no transversal root somewhere (the message says where)."""
 
 
-def _look(geometry, dragon, step, keep, kinks) -> tuple[list, tuple[NearMoment, ...]]:
+def _look(geometry, dragon, step, keep, kinks, pairs) -> tuple[list, tuple[NearMoment, ...]]:
     """The peaks to track and the near pair of a design (:func:`_candidates`, :func:`_scan`).
 
     Raises :class:`_IrregularError` if the numpy chain fails anywhere.
     """
-    scan = _scan(geometry, dragon, step)
+    scan = _scan(geometry, dragon, step, pairs)
     try:
-        return _candidates(scan, dragon, step, keep, kinks), (scan.near,) if scan.near else ()
+        return _candidates(scan, dragon, step, keep, kinks), scan.nears
     except RuntimeError as error:
         raise _IrregularError(str(error)) from error
 
@@ -418,7 +421,8 @@ def optimise_design(
     for _ in range(MAX_EXCHANGES):
         geometry = design_curve(pitch, radius, design)
         try:
-            found, nears = _look(geometry, _scout(dragon, active), step, active, kinks)
+            scout = _scout(dragon, active)
+            found, nears = _look(geometry, scout, step, active, kinks, use_nears)
             if (
                 z is not None
                 and not pinned
@@ -426,7 +430,7 @@ def optimise_design(
             ):
                 # The scout saw nothing new and the step was free: the loop may stop, once
                 # the whole dragon agrees.
-                found, nears = _look(geometry, dragon, step, active, kinks)
+                found, nears = _look(geometry, dragon, step, active, kinks, True)
         except _IrregularError as error:  # the chain has no transversal root somewhere
             exchanges.append({"design": _named(design), "irregular": str(error)})
             if base is None:
@@ -454,7 +458,8 @@ def optimise_design(
                 # New peaks rose above what the NLP saw: back to the base, with them tracked.
                 active, design, scale, pinned = active | learned, base, scale / 4, True
                 geometry = design_curve(pitch, radius, base)
-                found, nears = _look(geometry, _scout(dragon, active), step, active, kinks)
+                scout = _scout(dragon, active)
+                found, nears = _look(geometry, scout, step, active, kinks, use_nears)
                 if progress:
                     progress(f"{problem}: rejected (new peaks); trust region {scale:g}")
             else:
