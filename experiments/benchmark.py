@@ -75,6 +75,17 @@ def _command(*args: str) -> Callable[[], None]:
     return run
 
 
+def _pytest(*args: str) -> Callable[[], None]:
+    """The test suite (or a tier of it) as a developer runs it, from the project's root."""
+
+    def run() -> None:
+        root = Path(__file__).resolve().parent.parent
+        command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args]
+        subprocess.run(command, check=True, capture_output=True, cwd=root)
+
+    return run
+
+
 CASES: list[tuple[str, Callable[[], object], float | None, float]] = [
     # (name, run, target in s or None, runs per --repeat)
     ("task1: build NLP + solve + speeds (224 x 301)", _task1_nlp, 0.5, 1),
@@ -142,6 +153,8 @@ CASES: list[tuple[str, Callable[[], object], float | None, float]] = [
         60.0,
         0.2,
     ),
+    ('tests: the fast tier, python -m pytest -m "not slow"', _pytest("-m", "not slow"), 60.0, 0.2),
+    ("tests: the full suite, python -m pytest", _pytest(), 150.0, 0.2),
 ]
 
 RATIOS = [
