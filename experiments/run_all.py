@@ -2,14 +2,19 @@
 
 Each task runs with its default (contest) settings and writes into the same
 directory; the summary is written last, from the tasks' own JSON summaries and
-tables, so it cannot disagree with them.
+tables, so it cannot disagree with them. The tasks share nothing and write
+files of their own names, so they run side by side in a pool of processes
+(the longest first); each task's answer is what it is in a run of its own.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import importlib
+import multiprocessing as mp
+import os
 import sys
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from experiments.atomic import atomic_write_text
@@ -17,29 +22,58 @@ from experiments.progress import Progress
 from experiments.tasks import TASKS
 from formulation.dragon import CONTEST_DRAGON, Dragon
 
+LONGEST_FIRST = ("q3", "q4", "q5", "q2", "q1")
+"""The order in which the tasks are handed to the pool: the longest first balances two cores."""
+
 
 def run(dragon: Dragon, settings: None, out: Path, progress: Progress | None = None) -> dict:
     """Run every task into ``out`` with ``dragon`` and write ``summary.md``; return the summaries.
 
     Every task takes its contest scenario with this dragon in it; ``settings``
-    is None (``all`` has no settings of its own).
+    is None (``all`` has no settings of its own). The tasks run in up to two
+    processes; a line reports each one as it finishes. If a task fails, the
+    others still finish and write their files, then the first failure is raised.
     """
     out = Path(out)
-    summaries = {}
     fields = dataclasses.asdict(dragon)
+    stream = progress.stream if progress else None
+    workers = min(2, os.cpu_count() or 1)
+    done: dict[str, tuple[dict, float]] = {}
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        jobs = {name: pool.submit(_run_task, name, fields, out) for name in LONGEST_FIRST}
+        failure = None
+        for name in LONGEST_FIRST:
+            try:
+                done[name] = jobs[name].result()
+            except Exception as error:  # noqa: BLE001 - raised below, after the others finish
+                if failure is not None:  # the first is raised (and printed by the CLI)
+                    print(f"[all] {name} failed too: {error}", file=sys.stderr, flush=True)
+                failure = failure or error
+                continue
+            if stream is not None:
+                print(f"[all] {name} done in {done[name][1]:.2f} s", file=stream, flush=True)
+    if failure is not None:
+        raise failure
+    summaries = {}
     for task in TASKS:
-        scenario, task_settings = task.resolve(fields)
-        task_progress = Progress(task.name, stream=progress.stream if progress else None)
-        module = importlib.import_module(task.module)
-        summaries[task.name] = module.run(scenario, task_settings, out, task_progress)
+        summaries[task.name] = done[task.name][0]
         if progress is not None:
-            progress.seconds[task.name] = sum(task_progress.seconds.values())
+            progress.seconds[task.name] = done[task.name][1]
     from experiments import animate
 
-    movie = Progress("animate", stream=progress.stream if progress else None)
+    movie = Progress("animate", stream=stream)
     summaries["animation"] = animate.run(animate.AnimationSettings("q4", frames=40), out, movie)
     atomic_write_text(out / "summary.md", summary_markdown(summaries, out))
     return summaries
+
+
+def _run_task(name: str, fields: dict, out: Path) -> tuple[dict, float]:
+    """Task ``name`` with the contest scenario and dragon ``fields``: (its summary, seconds)."""
+    task = next(task for task in TASKS if task.name == name)
+    scenario, task_settings = task.resolve(fields)
+    task_progress = Progress(task.name, stream=None)
+    summary = importlib.import_module(task.module).run(scenario, task_settings, out, task_progress)
+    return summary, sum(task_progress.seconds.values())
 
 
 def summary_markdown(summaries: dict, out: Path) -> str:
