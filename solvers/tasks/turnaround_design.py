@@ -11,9 +11,15 @@ another handle or another moment can take over. The loop
 2. takes the handles whose largest ratio is within a band of the largest, and
    zooms each one's peak; a peak where a handle sits on a joint of the path is
    a kink (:class:`PeakMoment` with a crossing), any other a smooth maximum;
-3. solves the design NLP with every peak seen so far;
-4. stops when the scan of the new design finds no peak above the NLP's bound
-   z (to :data:`EXCHANGE_TOL`); otherwise adds the new peaks and repeats.
+3. solves the design NLP with every peak seen so far, inside a trust region
+   (a peak beside a joint changes kind when the NLP fails with it);
+4. once the scan of the new design finds no peak above the NLP's bound z (to
+   :data:`EXCHANGE_TOL`), solves once more with a separating line for every
+   pair of benches within :data:`NEAR_PAIR`, and stops when that scan agrees
+   too; otherwise adds the new peaks and repeats.
+
+:func:`best_of` keeps the best of several starts (the problems are not
+convex), and :func:`pareto_front` solves problem C by continuation from B.
 
 The scan only proposes moments; the NLP's answer is its own chain model's. The
 answer is then checked at the optimum by ``solvers.independent.design_check``
