@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import multiprocessing as mp
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -22,6 +20,7 @@ import numpy as np
 
 from experiments.atomic import atomic_write_json, atomic_write_text
 from experiments.figures import save_figure
+from experiments.pools import local_pool
 from experiments.progress import Progress
 from experiments.tasks import BY_NAME
 from experiments.viewer import design_viewer_html
@@ -70,7 +69,7 @@ def run(
     contest_design = (theta_max, theta_max, scenario.ratio)
     bracket = (settings.min_ratio, settings.max_ratio)
     side_by_side = f"{settings.workers} process{'es' if settings.workers > 1 else ''}"
-    with _executor(settings.workers) as pool:
+    with local_pool(settings.workers) as pool:
         with progress.step(
             f"problems B (fastest) and A (shortest) by the exchange loop ({side_by_side})"
         ):
@@ -116,11 +115,11 @@ def run(
             points = [job.result() for job in point_jobs]
         if settings.grid_levels:
             with progress.step(f"B and A: brute-force grid and perturbations ({side_by_side})"):
-                jobs = {
+                grids = {
                     name: pool.submit(_optimality, name, found, scenario, settings, limit_ratio)
                     for name, found in (("fastest", fastest), ("shortest", shortest))
                 }
-                for name, job in jobs.items():
+                for name, job in grids.items():
                     results[name].update(job.result())
     summary = {
         "task": "design",
@@ -291,29 +290,6 @@ def _section(found: DesignOptimum, scenario, settings, limit_ratio: float) -> di
         "independent_minus_nlp_peak_ratio": agreement,
         "seconds": found.seconds,
     }
-
-
-class _InProcess(Executor):
-    """An executor that runs each call at once, in this process (``workers = 1``)."""
-
-    def submit(self, fn, /, *args, **kwargs) -> Future:
-        future: Future = Future()
-        try:
-            future.set_result(fn(*args, **kwargs))
-        except BaseException as error:  # noqa: BLE001 - handed to the caller by result()
-            future.set_exception(error)
-        return future
-
-
-def _executor(workers: int) -> Executor:
-    """A pool of ``workers`` fresh processes, or this process alone for 1.
-
-    The jobs (the exchange loops, the independent checks) are deterministic and
-    share nothing, so the answers are those of one process, in the same order.
-    """
-    if workers == 1:
-        return _InProcess()
-    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
 
 
 GRID_TOL = {"shortest": 1e-6, "fastest": 1e-9}

@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import multiprocessing as mp
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from experiments.atomic import atomic_write_text
+from experiments.pools import local_pool
 from experiments.progress import Progress
 from experiments.tasks import TASKS
 from formulation.dragon import CONTEST_DRAGON, Dragon
@@ -39,7 +38,7 @@ def run(dragon: Dragon, settings: None, out: Path, progress: Progress | None = N
     stream = progress.stream if progress else None
     workers = min(2, os.cpu_count() or 1)
     done: dict[str, tuple[dict, float]] = {}
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+    with local_pool(workers) as pool:
         jobs = {name: pool.submit(_run_task, name, fields, out) for name in LONGEST_FIRST}
         failure = None
         for name in LONGEST_FIRST:

@@ -24,17 +24,17 @@ import io
 import itertools
 import json
 import math
-import multiprocessing as mp
 import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, Future, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
 from experiments.atomic import atomic_write_json, atomic_write_text
+from experiments.pools import local_pool
 from experiments.tasks import BY_NAME, TASKS, Task
 from formulation.validation import check_value
 
@@ -292,8 +292,7 @@ def study(
             for values in pending:
                 finished(run_variant(task, values))
         elif executor is None:
-            context = mp.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            with local_pool(workers) as pool:
                 _drain(pool, task, pending, finished)
         else:
             _drain(executor, task, pending, finished)

@@ -82,6 +82,11 @@ def _scenario_field(default: float, help: str, unit: str, high: float = math.inf
     return field(default=default, metadata=spec(help, unit, low, high))
 
 
+def _count_field(default: int, help: str, low: int, high: int):
+    """A field of whole numbers in [low, high]."""
+    return field(default=default, metadata=spec(help, low=low, high=high, low_open=False, kind=int))
+
+
 class _ScenarioBase:
     """What both kinds of scenario share: flat fields, replace, validation."""
 
@@ -551,37 +556,22 @@ class DesignSettings:
     limit: float = field(
         default=2.0, metadata=spec("largest allowed speed of any handle", "m/s", 0.0, 100.0)
     )
-    pareto_points: int = field(
-        default=2,
-        metadata=spec(
-            "points of the length / speed front besides A and B",
-            low=0,
-            high=50,
-            low_open=False,
-            kind=int,
-        ),
+    pareto_points: int = _count_field(
+        2, "points of the length / speed front besides A and B", 0, 50
     )
-    grid_levels: int = field(
-        default=0,
-        metadata=spec(
-            "refinement levels of the brute-force grid, which also turns on the perturbation "
-            "check (0: neither; minutes at contest scale)",
-            low=0,
-            high=8,
-            low_open=False,
-            kind=int,
-        ),
+    grid_levels: int = _count_field(
+        0,
+        "refinement levels of the brute-force grid, which also turns on the perturbation "
+        "check (0: neither; minutes at contest scale)",
+        0,
+        8,
     )
-    starts: int = field(
-        default=1,
-        metadata=spec(
-            "starts of the multi-start of A and B: 1 the symmetric curve on the disc's boundary, "
-            "2 also entering 1 rad deeper, 3 also exiting 1 rad deeper; the best is kept",
-            low=1,
-            high=3,
-            low_open=False,
-            kind=int,
-        ),
+    starts: int = _count_field(
+        1,
+        "starts of the multi-start of A and B: 1 the symmetric curve on the disc's boundary, "
+        "2 also entering 1 rad deeper, 3 also exiting 1 rad deeper; the best is kept",
+        1,
+        3,
     )
     min_ratio: float = field(
         default=0.1,
@@ -591,16 +581,11 @@ class DesignSettings:
         default=10.0,
         metadata=spec("largest arc ratio k = r1 / r2 the designs may use", "", 0.0, 100.0),
     )
-    workers: int = field(
-        default=2,
-        metadata=spec(
-            "processes that solve and check the designs side by side (the answers do not "
-            "depend on it)",
-            low=1,
-            high=64,
-            low_open=False,
-            kind=int,
-        ),
+    workers: int = _count_field(
+        2,
+        "processes that solve and check the designs side by side (the answers do not depend on it)",
+        1,
+        64,
     )
 
     def __post_init__(self) -> None:

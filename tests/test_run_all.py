@@ -60,3 +60,23 @@ def test_every_figure_in_the_docs_is_written_by_an_experiment_script():
     for name in shown:
         stem = name.removesuffix(".png")
         assert f'"{name}"' in scripts or f"{stem}" in scripts, name
+
+
+def test_local_pool_runs_jobs_here_or_in_fresh_processes_with_the_same_results():
+    """One worker runs each job at once in this process; more spawn processes."""
+    import math
+    from concurrent.futures import ProcessPoolExecutor
+
+    import pytest
+
+    from experiments.pools import InProcess, local_pool
+
+    with local_pool(1) as here:
+        assert isinstance(here, InProcess)
+        assert here.submit(math.hypot, 3.0, 4.0).result() == 5.0
+        failed = here.submit(math.sqrt, -1.0)
+        with pytest.raises(ValueError, match="math domain error"):
+            failed.result()
+    with local_pool(2) as pool:
+        assert isinstance(pool, ProcessPoolExecutor)
+        assert pool.submit(math.hypot, 3.0, 4.0).result() == 5.0

@@ -238,16 +238,20 @@ def _zoom(
 
 
 def _crossing(
-    curve: reference.SCurve, dragon: Dragon, handle: int, moment: float, tol: float
+    curve: reference.SCurve, dragon: Dragon, handle: int, moment: float, tols: tuple[float, ...]
 ) -> tuple[int, str] | None:
-    """(i, joint) if handle i (of ``handle`` and those ahead) is within ``tol`` of a joint."""
+    """(i, joint) if handle i (of ``handle`` and those ahead) is on a joint at ``moment``.
+
+    Within the first of ``tols`` (m) that any handle meets; the chain is solved once.
+    """
     links = dragon.link_lengths[: max(handle, 1)]
     u = reference.chain(curve, links, np.array([moment]), 1.0)[: handle + 1, 0]
     joints = (0.0, -curve.length1, -curve.length)
-    for i, value in enumerate(u):
-        for name, joint in zip(JOINTS, joints, strict=True):
-            if abs(value - joint) <= tol:
-                return i, name
+    for tol in tols:
+        for i, value in enumerate(u):
+            for name, joint in zip(JOINTS, joints, strict=True):
+                if abs(value - joint) <= tol:
+                    return i, name
     return None
 
 
@@ -255,10 +259,8 @@ def _kind(
     curve: reference.SCurve, dragon: Dragon, handle: int, moment: float, kinks: frozenset[int]
 ) -> PeakMoment:
     """A kink if a handle is on a joint at the peak (or near one, for a handle in ``kinks``)."""
-    crossing = _crossing(curve, dragon, handle, moment, KINK_TOL)
-    if crossing is None and handle in kinks:
-        crossing = _crossing(curve, dragon, handle, moment, NEAR_KINK)
-    return PeakMoment(handle, crossing)
+    tols = (KINK_TOL, NEAR_KINK) if handle in kinks else (KINK_TOL,)
+    return PeakMoment(handle, _crossing(curve, dragon, handle, moment, tols))
 
 
 def _candidates(
@@ -293,7 +295,7 @@ class _IrregularError(RuntimeError):
 
 
 def _look(geometry, dragon, step, keep, kinks, pairs) -> tuple[list, tuple[NearMoment, ...]]:
-    """The peaks to track and the near pair of a design (:func:`_candidates`, :func:`_scan`).
+    """The peaks to track and the near pairs of a design (:func:`_candidates`, :func:`_scan`).
 
     Raises :class:`_IrregularError` if the numpy chain fails anywhere.
     """
@@ -315,7 +317,7 @@ def _near_kinks(geometry: TurnaroundGeometry, dragon: Dragon, peaks: dict) -> fr
     return frozenset(
         peak.handle
         for peak, moment in peaks.items()
-        if _crossing(curve, dragon, peak.handle, moment, NEAR_KINK) is not None
+        if _crossing(curve, dragon, peak.handle, moment, (NEAR_KINK,)) is not None
     )
 
 
@@ -454,8 +456,8 @@ def optimise_design(
             if progress:
                 progress(f"{problem}: design {np.round(design, 6).tolist()}, rho* {top:.9f}")
             if z is not None and top <= z * (1 + EXCHANGE_TOL) + 1e-12 and not pinned:
-                held = {near.pair for near in solved[2]}
-                if all(near.pair in held for near in nears):
+                held_pairs = {near.pair for near in solved[2]}
+                if all(near.pair in held_pairs for near in nears):
                     return _optimum(problem, *solved, geometry, exchanges, started)
                 # The peaks agree: one more solve, with the near pairs' separating lines.
                 use_nears = True
@@ -727,13 +729,13 @@ def pareto_front(
 def _first_success(
     starts, pitch, radius, dragon, level, progress, ratio_bounds
 ) -> DesignOptimum | DesignError:
-    """The shortest design at bound ``level`` from the first of ``starts`` that converges."""
-    error = DesignError("no start given")
+    """The shortest design at bound ``level`` from the first of ``starts`` that converges
+    (else the last start's :class:`DesignError`)."""
+    found: DesignOptimum | DesignError = DesignError("no start given")
     for start in starts:
-        try:
-            return optimise_design(
-                "shortest", pitch, radius, dragon, level, start, ratio_bounds, progress=progress
-            )
-        except DesignError as failed:
-            error = failed
-    return error
+        found = optimise_or_error(
+            "shortest", pitch, radius, dragon, level, start, ratio_bounds, progress=progress
+        )
+        if isinstance(found, DesignOptimum):
+            break
+    return found

@@ -1,0 +1,34 @@
+"""Where the experiment scripts run their side-by-side jobs: fresh processes, or this one.
+
+The jobs (the tasks of ``bench-dragon all``, the design's loops and checks,
+the rows of a study) are deterministic and share nothing, so their answers do
+not depend on where they run.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+
+
+class InProcess(Executor):
+    """An executor that runs each call at once, in this process (one worker)."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as error:  # noqa: BLE001 - handed to the caller by result()
+            future.set_exception(error)
+        return future
+
+
+def local_pool(workers: int) -> Executor:
+    """A pool of ``workers`` fresh (spawned) processes, or this process alone for 1.
+
+    Spawned rather than forked: CasADi and the BLAS threads do not survive a fork
+    safely, and a spawned worker imports only what its job needs.
+    """
+    if workers <= 1:
+        return InProcess()
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
