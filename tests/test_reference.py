@@ -18,6 +18,7 @@ from scipy.integrate import quad
 
 from solvers.independent.reference import (
     arc_length,
+    chain_behind,
     finite_difference_speeds,
     rigid_bench_speeds,
     spiral_chain,
@@ -433,3 +434,55 @@ def test_spiral_angle_inverts_arc_length(turnaround_curve):
     s = np.geomspace(1e-6, 1e5, 200)
     theta = ref.spiral_angle(1.7, s)
     np.testing.assert_allclose(arc_length(1.7, theta), s, rtol=4e-15, atol=0)
+
+
+def test_chain_behind_a_head_angle_is_the_chain_of_its_time(contest):
+    """Started from the head's polar angles, the chain is the one of the times, bit for bit.
+
+    Started from a later handle it agrees to an ulp: the handle's angle is the
+    rounded one, without the low part of the compensated sum.
+    """
+    theta = contest[0]
+    np.testing.assert_array_equal(chain_behind(PITCH, LINKS, theta[0]), theta)
+    behind = chain_behind(PITCH, LINKS[5:], theta[5])
+    np.testing.assert_allclose(behind, theta[5:], rtol=2.3e-16, atol=0)
+
+
+@pytest.mark.parametrize("head", [np.array([0.0, 3.0]), np.array([np.nan]), np.ones((2, 2))])
+def test_chain_behind_refuses_bad_head_angles(head):
+    with pytest.raises(ValueError, match="head_theta"):
+        chain_behind(PITCH, LINKS, head)
+
+
+def test_turnaround_chain_on_the_in_spiral_is_the_sphere_traced_one(turnaround_curve, monkeypatch):
+    """Behind a handle on the in-spiral the chain is solved in polar angles (Task 1's step).
+
+    The handle-by-handle sphere tracing in arc length, the other method of the
+    module, gives the same handles to its Newton tolerance (1e-12 m per link).
+    """
+    ref, curve = turnaround_curve
+    times = np.linspace(-100.0, 100.0, 41)
+    fast = ref.chain_with_rates(curve, LINKS, times, 1.0)
+    monkeypatch.setattr(ref, "_in_spiral_tail", _never)
+    with pytest.raises(AssertionError, match="tail"):  # the tail is what solved ``fast``
+        ref.chain_with_rates(curve, LINKS, times, 1.0)
+    traced = _sphere_traced(ref, curve, times)
+    for a, b in zip(fast, traced, strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=LINKS.size * 1e-12)
+
+
+def _never(*_):
+    raise AssertionError("the in-spiral tail was used")
+
+
+def _sphere_traced(ref, curve, times):
+    """u, x, y and rates with every handle found by ``_next_handle`` (no in-spiral tail)."""
+    u = np.empty((LINKS.size + 1, times.size))
+    u[0] = -times
+    front = ref._sample(curve, u[0])
+    rows = [front]
+    for k, d in enumerate(LINKS):
+        u[k + 1], front = ref._next_handle(curve, u[k], float(d), front[0], front[1])
+        rows.append(front)
+    sample = tuple(np.stack(part) for part in zip(*rows, strict=True))
+    return u, sample[0], sample[1], ref._rigid_bench_rates(curve, u, 1.0, sample)

@@ -63,6 +63,7 @@ from formulation.validation import require_positive
 
 __all__ = [
     "arc_length",
+    "chain_behind",
     "finite_difference_speeds",
     "rigid_bench_speeds",
     "spiral_chain",
@@ -497,10 +498,48 @@ def _columns(a: np.ndarray, k: slice | None) -> np.ndarray:
     return a if k.stop - k.start == a.shape[1] else np.ascontiguousarray(a[:, k])
 
 
+def chain_behind(pitch: float, link_lengths: np.ndarray, head_theta: np.ndarray) -> np.ndarray:
+    """Polar angles of the handles behind heads at polar angles ``head_theta``.
+
+    The chain of :func:`spiral_chain`, started from the head's polar angle
+    instead of a time: a caller that has a handle on the spiral continues the
+    chain behind it (the turnaround's reference solver does, for the handles on
+    the in-spiral).
+
+    Parameters
+    ----------
+    pitch, link_lengths
+        As in :func:`spiral_chain`.
+    head_theta : array_like, shape (m,)
+        Polar angle of the first handle of each chain (radians), finite and > 0.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_links + 1, m)
+        Row 0 is ``head_theta``; ``theta[k+1] - theta[k]`` is the nearest root
+        behind handle ``k``.
+
+    Raises
+    ------
+    ValueError
+        If any argument is outside its allowed range (the message names it).
+    """
+    b = require_positive("pitch", pitch) / _TWO_PI
+    th = np.asarray(head_theta, dtype=float)
+    if th.ndim != 1 or not np.all(np.isfinite(th) & (th > 0.0)):
+        raise ValueError("head_theta must be a 1-D array of finite values > 0 (range (0, inf))")
+    calls = _Calls([th.size])
+    return _chain_from(b, th, _check_link_lengths(link_lengths), calls)
+
+
 def _chain(b, s_target: np.ndarray, d: np.ndarray, calls: _Calls) -> np.ndarray:
     """The polar angles of all handles for the head's arc lengths ``s_target`` (one per column)."""
-    out = np.empty((d.size + 1, s_target.size))
-    hi = _head_theta(b, s_target, calls)
+    return _chain_from(b, _head_theta(b, s_target, calls), d, calls)
+
+
+def _chain_from(b, hi: np.ndarray, d: np.ndarray, calls: _Calls) -> np.ndarray:
+    """The polar angles of all handles behind heads at polar angles ``hi`` (one per column)."""
+    out = np.empty((d.size + 1, hi.size))
     out[0] = hi
     # theta_k is carried as an unevaluated sum hi + lo (compensated summation), so the
     # rounding of theta_k + Delta_k does not accumulate along the 200+ links: each

@@ -61,6 +61,12 @@ the gap is <= c^2 / (4K) the first root lies there, is the only one, and Newton'
 method from lo converges to it. This holds across the joints as well: the
 tangent is continuous there, only the curvature jumps.
 
+Behind a handle on the in-spiral (u >= 0) the path is the in-spiral further
+out, so once every entry of a handle is there the rest of the chain is the
+spiral's: it is solved in polar angles by the Task 1 reference solver
+(``reference.chain_behind``, whose nearest root is proven there), without
+inverting the arc length at every step, and u = s(theta) - s(theta_E) follows.
+
 Speeds
 ------
 Every handle moves along the unit tangent towards smaller u; a bench is rigid,
@@ -289,8 +295,11 @@ def _arc_angle(curve: SCurve, u: np.ndarray, which: int) -> np.ndarray:
 
 def _spiral_sample(curve: SCurve, s: np.ndarray, sign: float) -> tuple[np.ndarray, ...]:
     """Points ``sign * p(theta)`` and unit tangents ``p'(theta) / |p'|`` at spiral arc length s."""
-    b = curve.b
-    theta = _spiral_angle(b, s)
+    return _spiral_sample_at(curve.b, _spiral_angle(curve.b, s), sign)
+
+
+def _spiral_sample_at(b: float, theta: np.ndarray, sign: float) -> tuple[np.ndarray, ...]:
+    """Points ``sign * p(theta)`` and unit tangents ``p'(theta) / |p'|`` at polar angle theta."""
     c, sn = np.cos(theta), np.sin(theta)
     r = b * theta
     ax, ay = b * (c - theta * sn), b * (sn + theta * c)
@@ -422,10 +431,29 @@ def _chain_sampled(
     for part, values in zip(sample, front, strict=True):
         part[0] = values
     for k in range(d.size):
+        if t.size and u[k].min() >= 0:
+            u[k + 1 :], tail = _in_spiral_tail(curve, d[k:], u[k])
+            for part, values in zip(sample, tail, strict=True):
+                part[k + 1 :] = values
+            break
         u[k + 1], front = _next_handle(curve, u[k], float(d[k]), front[0], front[1], max_trace)
         for part, values in zip(sample, front, strict=True):
             part[k + 1] = values
     return u, sample
+
+
+def _in_spiral_tail(
+    curve: SCurve, links: np.ndarray, u_front: np.ndarray
+) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """u and the sample (x, y, tx, ty) of the handles behind ``u_front``, all on the in-spiral.
+
+    Behind a handle on the in-spiral (u >= 0) the path is the in-spiral further out,
+    so the rest of the chain is the spiral's, solved in polar angles by the Task 1
+    reference solver (module docstring).
+    """
+    b = curve.b
+    theta = spiral.chain_behind(curve.pitch, links, _spiral_angle(b, curve.s_entry + u_front))[1:]
+    return spiral.arc_length_b(b, theta) - curve.s_entry, _spiral_sample_at(b, theta, 1.0)
 
 
 def chain_with_rates(
