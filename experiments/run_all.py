@@ -23,15 +23,18 @@ from formulation.dragon import CONTEST_DRAGON, Dragon
 
 LONGEST_FIRST = ("q3", "q4", "q5", "q2", "q1")
 """The order in which the tasks are handed to the pool: the longest first balances two cores."""
+ANIMATION = "animation"
+"""The job that draws the q4 animation, handed to the pool after the tasks."""
 
 
 def run(dragon: Dragon, settings: None, out: Path, progress: Progress | None = None) -> dict:
     """Run every task into ``out`` with ``dragon`` and write ``summary.md``; return the summaries.
 
     Every task takes its contest scenario with this dragon in it; ``settings``
-    is None (``all`` has no settings of its own). The tasks run in up to two
-    processes; a line reports each one as it finishes. If a task fails, the
-    others still finish and write their files, then the first failure is raised.
+    is None (``all`` has no settings of its own). The tasks, and then the
+    animation, run in up to two processes; a line reports each one as it
+    finishes. If one fails, the others still finish and write their files, then
+    the first failure is raised.
     """
     out = Path(out)
     fields = dataclasses.asdict(dragon)
@@ -40,8 +43,9 @@ def run(dragon: Dragon, settings: None, out: Path, progress: Progress | None = N
     done: dict[str, tuple[dict, float]] = {}
     with local_pool(workers) as pool:
         jobs = {name: pool.submit(_run_task, name, fields, out) for name in LONGEST_FIRST}
+        jobs[ANIMATION] = pool.submit(_animate, out)
         failure = None
-        for name in LONGEST_FIRST:
+        for name in jobs:
             try:
                 done[name] = jobs[name].result()
             except Exception as error:  # noqa: BLE001 - raised below, after the others finish
@@ -58,10 +62,7 @@ def run(dragon: Dragon, settings: None, out: Path, progress: Progress | None = N
         summaries[task.name] = done[task.name][0]
         if progress is not None:
             progress.seconds[task.name] = done[task.name][1]
-    from experiments import animate
-
-    movie = Progress("animate", stream=stream)
-    summaries["animation"] = animate.run(animate.AnimationSettings("q4", frames=40), out, movie)
+    summaries[ANIMATION] = done[ANIMATION][0]
     atomic_write_text(out / "summary.md", summary_markdown(summaries, out))
     return summaries
 
@@ -73,6 +74,15 @@ def _run_task(name: str, fields: dict, out: Path) -> tuple[dict, float]:
     task_progress = Progress(task.name, stream=None)
     summary = importlib.import_module(task.module).run(scenario, task_settings, out, task_progress)
     return summary, sum(task_progress.seconds.values())
+
+
+def _animate(out: Path) -> tuple[dict, float]:
+    """The q4 animation's 40 frames drawn into ``out``: (its summary, seconds)."""
+    from experiments import animate
+
+    movie = Progress("animate", stream=None)
+    summary = animate.run(animate.AnimationSettings("q4", frames=40), out, movie)
+    return summary, sum(movie.seconds.values())
 
 
 def summary_markdown(summaries: dict, out: Path) -> str:

@@ -62,8 +62,12 @@ class TrajectoryNLP:
         return np.asarray(x, float).reshape(self.n_times, self.n_handles).T
 
 
-def trajectory_nlp(path: Path, dragon: Dragon, n_times: int) -> TrajectoryNLP:
-    """Build the chain NLP for ``n_times`` time slices (times are parameters)."""
+def trajectory_nlp(path: Path, dragon: Dragon, n_times: int, threads: int = 1) -> TrajectoryNLP:
+    """Build the chain NLP for ``n_times`` time slices (times are parameters).
+
+    ``threads`` > 1 evaluates the slices (and their Jacobians) on that many
+    threads: the slices are independent, so the values are the same bit for bit.
+    """
     if n_times < 1:
         raise ValueError(f"n_times must be >= 1, got {n_times}")
     chain, layout = chain_function(path, dragon)
@@ -71,8 +75,8 @@ def trajectory_nlp(path: Path, dragon: Dragon, n_times: int) -> TrajectoryNLP:
     U = ca.MX.sym("U", n, n_times)
     T = ca.MX.sym("T", 1, n_times)
     Q = ca.MX.sym("Q", layout.size)
-    G = chain.map(n_times, "serial")(U, T, Q)
-    sensitivity = chain_jacobian_function(chain).map(n_times, "serial")
+    G = slice_map(chain, n_times, threads)(U, T, Q)
+    sensitivity = slice_map(chain_jacobian_function(chain), n_times, threads)
     return TrajectoryNLP(
         nlp={"x": ca.vec(U), "p": ca.vertcat(T.T, Q), "f": ca.MX(0), "g": ca.vec(G)},
         sensitivity=sensitivity,
@@ -81,3 +85,10 @@ def trajectory_nlp(path: Path, dragon: Dragon, n_times: int) -> TrajectoryNLP:
         n_handles=n,
         n_times=n_times,
     )
+
+
+def slice_map(function: ca.Function, n_times: int, threads: int = 1) -> ca.Function:
+    """``function`` mapped over ``n_times`` slices, on ``threads`` threads if more than 1."""
+    if threads > 1:
+        return function.map(n_times, "thread", threads)
+    return function.map(n_times, "serial")

@@ -343,8 +343,10 @@ def test_separating_axis_gap_is_a_lower_bound_and_exact_when_overlapping(
     assert s <= exact + 1e-12
     if s <= 0:
         assert s == pytest.approx(exact, abs=1e-12)
-    else:
+    elif s > 1e-12:  # below, touching rectangles may give a rounding-sized s > 0 and exact 0
         assert exact > 0
+    else:
+        assert exact == pytest.approx(0.0, abs=1e-12)
 
 
 # --------------------------------------------------------------------------- #

@@ -271,3 +271,19 @@ def test_cached_guess_map_equals_chain_guess():
     assert solver._mapped_guess() is mapped  # built once
     got = np.asarray(mapped(head.reshape(1, -1), spiral.params), float)
     assert np.array_equal(got, chain_guess(solver.guess, head, spiral.params))
+
+
+def test_threaded_slices_give_the_serial_numbers_bit_for_bit(monkeypatch):
+    """A large model evaluates its slices on threads; the answer does not change at all."""
+    import solvers.numerics.trajectory as trajectory
+
+    small = Dragon(n_benches=12)
+    times = np.linspace(0.0, 60.0, trajectory.THREADED_SLICES)
+    monkeypatch.setattr(trajectory, "THREADS", 2)
+    threaded = TrajectorySolver(ArchimedeanSpiral(0.55), small, times.size)
+    monkeypatch.setattr(trajectory, "THREADS", 1)
+    serial = TrajectorySolver(ArchimedeanSpiral(0.55), small, times.size)
+    assert (threaded.threads, serial.threads) == (2, 1)
+    a, b = (s.solve(times, 1.0, 32 * math.pi) for s in (threaded, serial))
+    for field in ("u", "du_dt", "x", "y", "vx", "vy"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))

@@ -3,6 +3,9 @@
 ``TrajectorySolver`` builds the mapped chain NLP once for a path kind, a dragon
 and a number of time slices; ``solve`` can then be called for any times, head
 speed, head start and path shape constants (another pitch) without rebuilding.
+A model of :data:`THREADED_SLICES` slices or more evaluates them on
+:data:`THREADS` threads (CasADi's threaded ``map``): the slices are
+independent, so every number is the serial one, bit for bit.
 
 Speeds come from the implicit-function theorem. The chain equations g(u, t) = 0
 hold at every instant, so dg/du du/dt + dg/dt = 0 and
@@ -18,6 +21,7 @@ of the speeds is the reference solver (``solvers.numerics.verification``).
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -28,7 +32,7 @@ import scipy.sparse.linalg as spla
 
 from formulation.dragon import Dragon
 from formulation.paths import Path
-from formulation.trajectory import trajectory_nlp
+from formulation.trajectory import slice_map, trajectory_nlp
 from solvers.numerics.initial_guess import chain_guess_function, head_parameters
 from solvers.numerics.ipopt import IpoptProblem, IpoptSettings, SolveError
 from solvers.numerics.path_eval import PathEvaluator
@@ -38,6 +42,11 @@ RIGID_BENCH_TOL = 1e-9
 """Largest accepted |(v_k - v_{k+1}) . e_k| in m/s (e_k: unit vector along bench k)."""
 
 TRAJECTORY_SETTINGS = IpoptSettings(quasi_newton=True)
+
+THREADED_SLICES = 64
+"""From this many time slices on, the slices are evaluated on :data:`THREADS` threads."""
+THREADS = min(2, os.cpu_count() or 1)
+"""Threads that evaluate the slices of a large model (the same numbers, bit for bit)."""
 
 
 @dataclass(frozen=True)
@@ -96,7 +105,8 @@ class TrajectorySolver:
         started = time.perf_counter()
         self.path = path
         self.dragon = dragon
-        self.model = trajectory_nlp(path, dragon, n_times)
+        self.threads = THREADS if n_times >= THREADED_SLICES else 1
+        self.model = trajectory_nlp(path, dragon, n_times, self.threads)
         self.problem = IpoptProblem(self.model.nlp, settings, "trajectory")
         self.guess = chain_guess_function(path, dragon)
         self._guess_map: tuple[ca.Function, ca.Function] | None = None
@@ -216,7 +226,7 @@ class TrajectorySolver:
         """
         cached = self._guess_map
         if cached is None or cached[0] is not self.guess:
-            cached = (self.guess, self.guess.map(self.model.n_times, "serial"))
+            cached = (self.guess, slice_map(self.guess, self.model.n_times, self.threads))
             self._guess_map = cached
         return cached[1]
 
