@@ -21,6 +21,7 @@ import numpy as np
 from experiments.progress import Progress
 from experiments.tasks import ALL, BY_NAME, DESIGN, TASKS, Task
 from solvers.numerics.initial_guess import HeadScheduleError
+from solvers.numerics.ipopt import casadi_interrupted
 from solvers.scenario_files import load_scenario
 
 EXIT_USAGE = 2
@@ -287,14 +288,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"bench-dragon {args.task}: error: {error}", file=sys.stderr)
         return EXIT_USAGE
     except RuntimeError as error:  # a solver failure or a failed cross-check
+        if casadi_interrupted(error):
+            return _interrupted(args.task)
         print(f"bench-dragon {args.task}: failed: {error}", file=sys.stderr)
         return EXIT_FAILURE
     except KeyboardInterrupt:
-        print(f"bench-dragon {args.task}: interrupted; no partial file was left", file=sys.stderr)
-        return 130
+        return _interrupted(args.task)
     if not args.quiet:
         print(f"[{args.task}] done: files in {args.out}/", file=sys.stderr)
     return 0
+
+
+def _interrupted(task: str) -> int:
+    print(f"bench-dragon {task}: interrupted; no partial file was left", file=sys.stderr)
+    return 130
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ from experiments.atomic import atomic_write_json, atomic_write_text
 from experiments.pools import local_pool
 from experiments.tasks import BY_NAME, TASKS, Task
 from formulation.validation import check_value
+from solvers.numerics.ipopt import casadi_interrupted
 
 STUDY_TASKS = tuple(task.name for task in TASKS)
 """The tasks a study can run: q1 .. q5."""
@@ -189,6 +190,8 @@ def _run_variant(task: str, values: Mapping[str, Any]) -> dict[str, Any]:
         row.update(found)
         row["verified"], row["error"] = verified, ""
     except Exception as error:  # noqa: BLE001 - a failed variant is data, not a crash
+        if casadi_interrupted(error):  # Ctrl-C during a solve: stop, the row is not done
+            raise KeyboardInterrupt from error
         row["verified"], row["error"] = False, f"{type(error).__name__}: {error}"
     row["seconds"] = time.perf_counter() - started
     return row

@@ -49,3 +49,26 @@ def small_results(tmp_path_factory) -> dict[str, Path]:
         assert done.returncode == 0, f"{task}: {done.stderr}"
         found[task] = out
     return found
+
+
+def _ctrl_c_in_casadi(*_) -> None:
+    """Ctrl-C inside a CasADi call: CasADi raises its RuntimeError naming KeyboardInterrupt."""
+    import casadi as ca
+
+    class Interrupted(ca.Callback):
+        def __init__(self) -> None:
+            ca.Callback.__init__(self)
+            self.construct("interrupted", {})
+
+        def eval(self, arg):
+            raise KeyboardInterrupt
+
+    stop = Interrupted()
+    x = ca.MX.sym("x")
+    ca.Function("solve", [x], [2 * stop(x)])(1.0)
+
+
+@pytest.fixture
+def ctrl_c_in_casadi():
+    """A function that, called with any arguments, is interrupted inside a CasADi call."""
+    return _ctrl_c_in_casadi

@@ -267,3 +267,18 @@ def test_the_defaults_shown_in_help_are_the_resolved_scenarios():
 
     for task in BY_NAME.values():
         assert task.defaults() == task.section(*task.resolve({})), task.name
+
+
+def test_ctrl_c_inside_a_casadi_call_is_an_interrupt(monkeypatch, capsys, ctrl_c_in_casadi):
+    """CasADi turns Ctrl-C during a solve into a RuntimeError; the CLI still exits with 130."""
+    import experiments.cli as cli
+
+    monkeypatch.setattr(cli, "_run_task", ctrl_c_in_casadi)
+    assert main(["q2", "--quiet"]) == 130
+    assert "interrupted; no partial file was left" in capsys.readouterr().err
+
+    def fail(*_):
+        raise RuntimeError("trajectory: Ipopt returned 'Infeasible_Problem_Detected'")
+
+    monkeypatch.setattr(cli, "_run_task", fail)
+    assert main(["q2", "--quiet"]) == cli.EXIT_FAILURE  # any other RuntimeError is a failure

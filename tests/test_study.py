@@ -163,3 +163,21 @@ def test_a_dask_local_cluster_runs_the_same_rows(tmp_path):
     strip = [{k: v for k, v in r.items() if k != "seconds"} for r in local]
     assert strip == [{k: v for k, v in r.items() if k != "seconds"} for r in remote]
     assert len(_rows(tmp_path / "cli" / "study.csv")) == 2
+
+
+def test_ctrl_c_inside_a_solve_stops_the_study_and_is_not_a_failed_row(
+    monkeypatch, ctrl_c_in_casadi
+):
+    """A row interrupted inside CasADi raises KeyboardInterrupt: it is not recorded as done."""
+    import experiments.study as study
+
+    monkeypatch.setattr(study, "_answers", ctrl_c_in_casadi)
+    with pytest.raises(KeyboardInterrupt):
+        study.run_variant("q2", {"pitch": 0.55})
+
+    def fail(*_):
+        raise RuntimeError("termination: Ipopt returned 'Infeasible_Problem_Detected'")
+
+    monkeypatch.setattr(study, "_answers", fail)
+    row = study.run_variant("q2", {"pitch": 0.55})
+    assert row["verified"] is False and row["error"].startswith("RuntimeError: termination")

@@ -31,6 +31,17 @@ class SolveError(RuntimeError):
         self.residual = residual
 
 
+def casadi_interrupted(error: BaseException) -> bool:
+    """Whether ``error`` is Ctrl-C inside a CasADi call, which CasADi turns into a RuntimeError.
+
+    CasADi checks for signals while it evaluates (and while Ipopt runs) and
+    raises its own error, whose message ends with the name of the Python
+    exception it stopped for. Callers that must stop on Ctrl-C (the CLI, a
+    study) treat such an error as ``KeyboardInterrupt``, not as a failure.
+    """
+    return isinstance(error, RuntimeError) and str(error).rstrip().endswith("KeyboardInterrupt")
+
+
 @dataclass(frozen=True)
 class IpoptSettings:
     """Ipopt options the project uses.
