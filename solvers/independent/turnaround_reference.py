@@ -78,6 +78,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.optimize import brentq
@@ -113,7 +114,8 @@ class SCurve:
     Angles of an arc are polar angles seen from its centre; ``turn1 < 0``
     (clockwise) and ``turn2 > 0``. ``theta_entry``, ``theta_exit`` are the polar
     angles of the entry p(theta_entry) and of the exit -p(theta_exit), ``s_entry``,
-    ``s_exit`` the spiral arc lengths from the centre there.
+    ``s_exit`` the spiral arc lengths from the centre there. The derived lengths
+    are cached: the chain reads them at every step.
     """
 
     pitch: float
@@ -133,20 +135,20 @@ class SCurve:
     turn1: float
     turn2: float
 
-    @property
+    @cached_property
     def b(self) -> float:
         """Radial growth of the spirals per radian (m)."""
         return self.pitch / (2 * math.pi)
 
-    @property
+    @cached_property
     def length1(self) -> float:
         return self.r1 * abs(self.turn1)
 
-    @property
+    @cached_property
     def length(self) -> float:
         return self.length1 + self.r2 * abs(self.turn2)
 
-    @property
+    @cached_property
     def max_curvature(self) -> float:
         """Largest curvature of the path where handles go (theta >= theta_entry, theta_exit)."""
         t = min(self.theta_entry, self.theta_exit)
@@ -180,7 +182,7 @@ def _spiral_angle(b: float, s: np.ndarray) -> np.ndarray:
         q = np.sqrt(1.0 + theta * theta)
         step = (0.5 * b * (theta * q + np.arcsinh(theta)) - s) / (b * q)
         theta = theta - step
-        if np.all(np.abs(step) <= 1e-15 * theta):
+        if (np.abs(step) <= 1e-15 * theta).all():
             q = np.sqrt(1.0 + theta * theta)
             return theta - (0.5 * b * (theta * q + np.arcsinh(theta)) - s) / (b * q)
     raise RuntimeError("spiral arc length inversion did not converge")
@@ -386,15 +388,15 @@ def _next_handle(
     for _ in range(max_trace):
         gap = np.maximum(d - fm, 0.0)
         safe = (slope_m > 0) & (gap <= 0.5 * d) & (gap <= slope_m * slope_m / (4 * bound))
-        if np.all(safe):
+        if safe.all():
             break
         moving, gap = moving[~safe], gap[~safe]
-        if np.all(gap <= _STALLED_TRACE):
+        if (gap <= _STALLED_TRACE).all():
             break  # no entry can move any more: a double root (a fold of the chain)
         lo[moving] += gap
         fm, slope_m, _ = _distance_and_slope(curve, lo[moving], px[moving], py[moving])
         f[moving], slope[moving] = fm, slope_m
-    if not np.all(safe):
+    if not safe.all():
         raise RuntimeError(f"sphere tracing did not reach the nearest root in {max_trace} steps")
     w = lo
     for i in range(_MAX_NEWTON):
@@ -402,10 +404,10 @@ def _next_handle(
             f, slope, _ = _distance_and_slope(curve, w, px, py)
         step = (d - f) / slope
         w = w + step
-        if np.all(np.abs(step) <= _NEWTON_STEP_TOL):
+        if (np.abs(step) <= _NEWTON_STEP_TOL).all():
             break
     f, _, sample = _distance_and_slope(curve, w, px, py)
-    if not (np.all(np.abs(f - d) <= _ROOT_TOL) and np.all(w >= lo)):
+    if not ((np.abs(f - d) <= _ROOT_TOL).all() and (w >= lo).all()):
         raise RuntimeError("Newton's method did not converge to the nearest root")
     return w, sample
 
