@@ -23,12 +23,31 @@ class InProcess(Executor):
         return future
 
 
+_IN_POOL_WORKER = False
+"""True in a process of a :func:`local_pool` (set by its initializer)."""
+
+
 def local_pool(workers: int) -> Executor:
     """A pool of ``workers`` fresh (spawned) processes, or this process alone for 1.
 
     Spawned rather than forked: CasADi and the BLAS threads do not survive a fork
-    safely, and a spawned worker imports only what its job needs.
+    safely, and a spawned worker imports only what its job needs. Inside a
+    worker of a pool the jobs run in that worker: the outer pool already keeps
+    the cores busy (``bench-dragon all`` runs q4, whose shortest curve would
+    otherwise get a process of its own, in such a worker).
     """
-    if workers <= 1:
+    if workers <= 1 or _IN_POOL_WORKER:
         return InProcess()
-    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+    return ProcessPoolExecutor(
+        max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_mark_worker
+    )
+
+
+def inside_pool_worker() -> bool:
+    """Whether this process is a worker of a :func:`local_pool` (its jobs then run in it)."""
+    return _IN_POOL_WORKER
+
+
+def _mark_worker() -> None:
+    global _IN_POOL_WORKER
+    _IN_POOL_WORKER = True

@@ -14,7 +14,9 @@ further sections with no change to the existing ones.
 
 from __future__ import annotations
 
+import os
 import sys
+from concurrent.futures import Future
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -22,6 +24,7 @@ import numpy as np
 
 from experiments.atomic import atomic_write_json
 from experiments.figures import save_figure
+from experiments.pools import inside_pool_worker, local_pool
 from experiments.progress import Progress
 from experiments.tables import table_handles, write_table
 from experiments.tasks import BY_NAME
@@ -44,6 +47,9 @@ LENGTH_RATIOS = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0)
 """Ratios r1 / r2 at which the S-curve's length is tabulated."""
 LENGTH_TOL = 1e-9
 """Lengths (m) closer than this count as equal in the shortening verdict."""
+WORKERS = min(2, os.cpu_count() or 1)
+"""Processes of a run: with two, the shortest S-curve (its shape NLP, motion and
+certificate, which need nothing of the rest) is found in a second process meanwhile."""
 
 
 def run(
@@ -51,12 +57,33 @@ def run(
 ) -> dict:
     """Compute Task 4 and write its files into ``out``; return the summary.
 
-    ``settings`` is None: Task 4 has no settings beyond its scenario.
+    ``settings`` is None: Task 4 has no settings beyond its scenario. The
+    shortest S-curve is found side by side with the rest (:data:`WORKERS`);
+    it is the same in either process.
     """
     progress = progress or Progress("q4", stream=None)
-    out = Path(out)
-    dragon = scenario.dragon
     times = task_times(scenario)
+    if WORKERS < 2 or inside_pool_worker():  # (in a pool, the others use the cores)
+        return _run(scenario, settings, Path(out), progress, times, None)
+    with local_pool(WORKERS) as pool:  # one job: one process is started
+        shorter = pool.submit(_shortest, scenario, times)
+        return _run(scenario, settings, Path(out), progress, times, shorter)
+
+
+def _shortest(scenario: TurnaroundScenario, times: np.ndarray) -> Result:
+    return scenario.shortest(times=times)
+
+
+def _run(
+    scenario: TurnaroundScenario,
+    settings: None,
+    out: Path,
+    progress: Progress,
+    times: np.ndarray,
+    shorter: Future | None,
+) -> dict:
+    """:func:`run`, with the shortest S-curve from ``shorter`` (None: found here, last)."""
+    dragon = scenario.dragon
     geometry = scenario.geometry
     with progress.step("solving the motion as one NLP and checking it against the numpy solver"):
         checked = scenario.motion(times)
@@ -90,7 +117,8 @@ def run(
         window = (float(times[0]), float(times[-1]))
         clearance = min_gap_section(scenario.clearance(window).answer, window)
     with progress.step("finding and certifying the shortest S-curve inside the disc"):
-        shortest = shortest_section(scenario.shortest(times=times))
+        found = _shortest(scenario, times) if shorter is None else shorter.result()
+        shortest = shortest_section(found)
     summary = {
         "task": "q4",
         "scenario": BY_NAME["q4"].section(scenario, settings),
