@@ -6,6 +6,8 @@ The ``slow`` marker (registered in ``pyproject.toml``) marks what needs contest-
 
 from __future__ import annotations
 
+import fcntl
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -39,16 +41,34 @@ def small_dragon() -> Dragon:
 def small_results(tmp_path_factory) -> dict[str, Path]:
     """Task name -> the output directory of its :data:`SMALL_RUNS` run, made once per session.
 
-    Each is a separate ``bench-dragon`` process, as a user runs it.
+    Each is a separate ``bench-dragon`` process, as a user runs it; they run side
+    by side. With pytest-xdist the runs are shared by all workers of the session:
+    the first to need them makes them (under a lock) in the directory the
+    workers share, the others wait for it and read them.
     """
-    found = {}
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    root = shared / "small-runs"
+    with open(shared / "small-runs.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (root / "complete").exists():
+            _run_small(root)
+    return {task: root / task for task in SMALL_RUNS}
+
+
+def _run_small(root: Path) -> None:
+    """Every :data:`SMALL_RUNS` run into ``root / task``, side by side; then ``root / complete``."""
+    runs = {}
     for task, options in SMALL_RUNS.items():
-        out = tmp_path_factory.mktemp(f"small-{task}")
+        out = root / task
+        out.mkdir(parents=True, exist_ok=True)
         command = [sys.executable, "-m", "experiments.cli", task, *options, "--out", str(out)]
-        done = subprocess.run([*command, "--quiet"], capture_output=True, text=True, cwd=ROOT)
-        assert done.returncode == 0, f"{task}: {done.stderr}"
-        found[task] = out
-    return found
+        pipes = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE}
+        runs[task] = subprocess.Popen([*command, "--quiet"], text=True, cwd=ROOT, **pipes)
+    for task, run in runs.items():
+        _, err = run.communicate()
+        assert run.returncode == 0, f"{task}: {err}"
+    (root / "complete").touch()
 
 
 def _ctrl_c_in_casadi(*_) -> None:
