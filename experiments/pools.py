@@ -8,7 +8,10 @@ not depend on where they run.
 from __future__ import annotations
 
 import multiprocessing as mp
+import time
+from collections.abc import Callable
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from typing import Any
 
 
 class InProcess(Executor):
@@ -41,6 +44,28 @@ def local_pool(workers: int) -> Executor:
     return ProcessPoolExecutor(
         max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_mark_worker
     )
+
+
+def timed(job: Callable[..., Any], /, *args: Any, **kwargs: Any) -> tuple[Any, float]:
+    """``job(*args, **kwargs)`` and the seconds it took, measured where it ran."""
+    started = time.perf_counter()
+    return job(*args, **kwargs), time.perf_counter() - started
+
+
+def abandon(pool: Executor) -> None:
+    """Stop ``pool`` at once: its queued jobs are cancelled and its worker processes ended.
+
+    For Ctrl-C or a failure of the caller, whose pool would otherwise run every
+    queued job to its end before the ``with`` block lets go. (A
+    ``ProcessPoolExecutor`` has no public way to end a running job, so its
+    processes are taken from CPython's attribute.) Jobs write their files
+    atomically, so an ended job leaves nothing half-written.
+    """
+    if isinstance(pool, ProcessPoolExecutor):
+        workers = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for worker in workers:
+            worker.terminate()
 
 
 def inside_pool_worker() -> bool:

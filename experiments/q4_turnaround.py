@@ -24,7 +24,7 @@ import numpy as np
 
 from experiments.atomic import atomic_write_json
 from experiments.figures import save_figure
-from experiments.pools import inside_pool_worker, local_pool
+from experiments.pools import abandon, inside_pool_worker, local_pool, timed
 from experiments.progress import Progress
 from experiments.tables import table_handles, write_table
 from experiments.tasks import BY_NAME
@@ -66,12 +66,13 @@ def run(
     if WORKERS < 2 or inside_pool_worker():  # (in a pool, the others use the cores)
         return _run(scenario, settings, Path(out), progress, times, None)
     with local_pool(WORKERS) as pool:  # one job: one process is started
-        shorter = pool.submit(_shortest, scenario, times)
-        return _run(scenario, settings, Path(out), progress, times, shorter)
-
-
-def _shortest(scenario: TurnaroundScenario, times: np.ndarray) -> Result:
-    return scenario.shortest(times=times)
+        # the bound method: the other process imports the solvers only, not this script
+        shorter = pool.submit(timed, scenario.shortest, times=times)
+        try:
+            return _run(scenario, settings, Path(out), progress, times, shorter)
+        except BaseException:  # a failure here or Ctrl-C: the other process stops too
+            abandon(pool)
+            raise
 
 
 def _run(
@@ -116,8 +117,13 @@ def _run(
     with progress.step("certifying that no benches touch from -100 s to 100 s"):
         window = (float(times[0]), float(times[-1]))
         clearance = min_gap_section(scenario.clearance(window).answer, window)
-    with progress.step("finding and certifying the shortest S-curve inside the disc"):
-        found = _shortest(scenario, times) if shorter is None else shorter.result()
+    title = "finding and certifying the shortest S-curve inside the disc"
+    if shorter is not None:
+        title = "waiting for the shortest S-curve inside the disc (found in a second process)"
+    with progress.step(title):
+        found, seconds = (
+            timed(scenario.shortest, times=times) if shorter is None else shorter.result()
+        )
         shortest = shortest_section(found)
     summary = {
         "task": "q4",
@@ -137,7 +143,11 @@ def _run(
         "result4_xlsx": "result4.xlsx"
         if contest_dragon
         else "not written: the template holds the contest's dragon and -100 .. 100 s only",
-        "seconds": {"solver": motion.seconds, "steps": dict(progress.seconds)},
+        "seconds": {
+            "solver": motion.seconds,
+            "steps": dict(progress.seconds),
+            "shortest_s_curve": seconds,
+        },
     }
     atomic_write_json(out / "q4.json", summary)
     return summary

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from experiments.atomic import atomic_write_text
-from experiments.pools import local_pool
+from experiments.pools import abandon, local_pool
 from experiments.progress import Progress
 from experiments.tasks import TASKS
 from formulation.dragon import CONTEST_DRAGON, Dragon
@@ -44,17 +44,11 @@ def run(dragon: Dragon, settings: None, out: Path, progress: Progress | None = N
     with local_pool(workers) as pool:
         jobs = {name: pool.submit(_run_task, name, fields, out) for name in LONGEST_FIRST}
         jobs[ANIMATION] = pool.submit(_animate, out)
-        failure = None
-        for name in jobs:
-            try:
-                done[name] = jobs[name].result()
-            except Exception as error:  # noqa: BLE001 - raised below, after the others finish
-                if failure is not None:  # the first is raised (and printed by the CLI)
-                    print(f"[all] {name} failed too: {error}", file=sys.stderr, flush=True)
-                failure = failure or error
-                continue
-            if stream is not None:
-                print(f"[all] {name} done in {done[name][1]:.2f} s", file=stream, flush=True)
+        try:
+            failure = _collect(jobs, done, stream)
+        except BaseException:  # Ctrl-C: nothing queued is started, nothing running goes on
+            abandon(pool)
+            raise
     if failure is not None:
         raise failure
     summaries = {}
@@ -65,6 +59,22 @@ def run(dragon: Dragon, settings: None, out: Path, progress: Progress | None = N
     summaries[ANIMATION] = done[ANIMATION][0]
     atomic_write_text(out / "summary.md", summary_markdown(summaries, out))
     return summaries
+
+
+def _collect(jobs: dict, done: dict, stream) -> Exception | None:
+    """Wait for every job, in order, into ``done``; report each; return the first failure."""
+    failure = None
+    for name, job in jobs.items():
+        try:
+            done[name] = job.result()
+        except Exception as error:  # noqa: BLE001 - raised by the caller, after the others finish
+            if failure is not None:  # the first is raised (and printed by the CLI)
+                print(f"[all] {name} failed too: {error}", file=sys.stderr, flush=True)
+            failure = failure or error
+            continue
+        if stream is not None:
+            print(f"[all] {name} done in {done[name][1]:.2f} s", file=stream, flush=True)
+    return failure
 
 
 def _run_task(name: str, fields: dict, out: Path) -> tuple[dict, float]:

@@ -51,13 +51,18 @@ def small_results(tmp_path_factory) -> dict[str, Path]:
     root = shared / "small-runs"
     with open(shared / "small-runs.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        if not (root / "complete").exists():
+        if not (root / "complete").exists() and not (root / "failed").exists():
             _run_small(root)
+    if (root / "failed").exists():  # every worker reports the first one's failure at once
+        pytest.fail((root / "failed").read_text(encoding="utf-8"))
     return {task: root / task for task in SMALL_RUNS}
 
 
 def _run_small(root: Path) -> None:
-    """Every :data:`SMALL_RUNS` run into ``root / task``, side by side; then ``root / complete``."""
+    """Every :data:`SMALL_RUNS` run into ``root / task``, side by side.
+
+    Then ``root / complete``, or ``root / failed`` with the failed runs' errors.
+    """
     runs = {}
     for task, options in SMALL_RUNS.items():
         out = root / task
@@ -65,10 +70,9 @@ def _run_small(root: Path) -> None:
         command = [sys.executable, "-m", "experiments.cli", task, *options, "--out", str(out)]
         pipes = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE}
         runs[task] = subprocess.Popen([*command, "--quiet"], text=True, cwd=ROOT, **pipes)
-    for task, run in runs.items():
-        _, err = run.communicate()
-        assert run.returncode == 0, f"{task}: {err}"
-    (root / "complete").touch()
+    errors = [f"{task}: {run.communicate()[1]}" for task, run in runs.items()]
+    failed = [error for error, run in zip(errors, runs.values(), strict=True) if run.returncode]
+    (root / ("failed" if failed else "complete")).write_text("\n".join(failed), encoding="utf-8")
 
 
 def _ctrl_c_in_casadi(*_) -> None:

@@ -458,7 +458,7 @@ def test_turnaround_chain_on_the_in_spiral_is_the_sphere_traced_one(turnaround_c
     """Behind a handle on the in-spiral the chain is solved in polar angles (Task 1's step).
 
     The handle-by-handle sphere tracing in arc length, the other method of the
-    module, gives the same handles to its Newton tolerance (1e-12 m per link).
+    module, gives the same handles to its Newton tolerance (measured: 1.1e-12 m).
     """
     ref, curve = turnaround_curve
     times = np.linspace(-100.0, 100.0, 41)
@@ -468,7 +468,7 @@ def test_turnaround_chain_on_the_in_spiral_is_the_sphere_traced_one(turnaround_c
         ref.chain_with_rates(curve, LINKS, times, 1.0)
     traced = _sphere_traced(ref, curve, times)
     for a, b in zip(fast, traced, strict=True):
-        np.testing.assert_allclose(a, b, rtol=0, atol=LINKS.size * 1e-12)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-11)
 
 
 def _never(*_):

@@ -96,3 +96,79 @@ def test_a_pool_inside_a_pool_worker_runs_its_jobs_in_that_worker():
     assert not inside_pool_worker()
     with local_pool(2) as pool:
         assert pool.submit(_nested_pool_kind).result() == (True, "InProcess")
+
+
+def _raise_solve_error() -> None:
+    from solvers.numerics.ipopt import SolveError
+
+    raise SolveError("trajectory: Ipopt returned 'Infeasible_Problem_Detected'", "Infeasible", 0.5)
+
+
+def test_every_project_error_crosses_a_process_pool_intact():
+    """A failure in a pool's worker reaches the caller as itself, not as a broken pool."""
+    import importlib
+    import inspect
+    import pickle
+
+    import pytest
+
+    from experiments.pools import local_pool
+    from solvers.numerics.ipopt import SolveError
+
+    modules = [
+        "solvers.tasks.min_pitch",
+        "solvers.tasks.turnaround_design",
+        "solvers.tasks.clearance",
+        "solvers.tasks.termination",
+        "solvers.tasks.shortest_turnaround",
+        "solvers.independent.certificate",
+        "solvers.numerics.initial_guess",
+        "solvers.numerics.ipopt",
+        "solvers.numerics.verification",
+        "solvers.numerics.roots",
+        "solvers.scenario_files",
+        "experiments.design",
+    ]
+    found = []
+    for name in modules:
+        module = importlib.import_module(name)
+        for _, cls in inspect.getmembers(module, inspect.isclass):
+            if issubclass(cls, Exception) and cls.__module__ == name:
+                found.append(cls)
+    assert len(found) >= 14
+    for cls in found:
+        own = cls.__dict__.get("__init__")  # the classes with arguments of their own
+        count = len(inspect.signature(own).parameters) - 1 if own else 1
+        args = ("a message", "a status", 0.25) if cls is SolveError else (1.5, 0.8)
+        error = cls(*args[:count]) if count > 1 else cls("a message")
+        copy = pickle.loads(pickle.dumps(error))
+        assert type(copy) is cls and str(copy) == str(error), cls
+        assert vars(copy) == vars(error), cls
+    with local_pool(2) as pool, pytest.raises(SolveError, match="Infeasible_Problem") as caught:
+        pool.submit(_raise_solve_error).result()
+    assert (caught.value.status, caught.value.residual) == ("Infeasible", 0.5)
+
+
+def _sleep_and_mark(path: str) -> None:
+    import pathlib
+    import time
+
+    time.sleep(0.6)
+    pathlib.Path(path).touch()
+
+
+def test_an_abandoned_pool_runs_nothing_more(tmp_path):
+    """Ctrl-C in the caller: queued jobs are cancelled and running ones ended, at once."""
+    import time
+
+    from experiments.pools import abandon, local_pool
+
+    marks = [tmp_path / f"job-{k}" for k in range(6)]
+    with local_pool(2) as pool:
+        jobs = [pool.submit(_sleep_and_mark, str(mark)) for mark in marks]
+        jobs[0].result()  # the first two have run, the other four wait
+        started = time.perf_counter()
+        abandon(pool)
+    assert time.perf_counter() - started < 0.5  # not another 0.6 s per queued pair
+    time.sleep(0.9)  # a job that went on would have marked its file by now
+    assert marks[0].exists() and sum(mark.exists() for mark in marks) <= 2

@@ -287,3 +287,34 @@ def test_threaded_slices_give_the_serial_numbers_bit_for_bit(monkeypatch):
     a, b = (s.solve(times, 1.0, 32 * math.pi) for s in (threaded, serial))
     for field in ("u", "du_dt", "x", "y", "vx", "vy"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+def test_ctrl_c_while_ipopt_iterates_is_an_interrupt_not_a_failure():
+    """A real SIGINT in the middle of Ipopt's iterations raises KeyboardInterrupt.
+
+    CasADi swallows the KeyboardInterrupt there and ends the solve with
+    ``NonIpopt_Exception_Thrown``, which would otherwise read as a failed solve.
+    """
+    import os
+    import signal
+    import threading
+
+    import casadi as ca
+
+    from solvers.numerics.ipopt import IpoptProblem
+
+    n = 3000
+    x = ca.SX.sym("x", n)
+    rosenbrock = ca.sum1((1 - x[:-1]) ** 2 + 100 * (x[1:] - x[:-1] ** 2) ** 2)
+    nlp = {"x": x, "p": ca.SX.sym("p", 0), "f": rosenbrock, "g": ca.SX(0, 1)}
+    problem = IpoptProblem(nlp, IpoptSettings(tol=1e-14, max_iter=100_000), "slow")
+    before = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a plain Python process
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    try:
+        timer.start()
+        with pytest.raises(KeyboardInterrupt, match="slow: interrupted"):
+            problem.solve(np.full(n, -1.2), np.zeros(0))  # minutes to max_iter otherwise
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, before)

@@ -5,7 +5,8 @@ one. It shares no code with ``formulation``: its own construction of the
 S-curve (with ``scipy.optimize.brentq``), its own point and tangent functions,
 its own handle-by-handle chain solver and its own speeds. From the Task 1
 reference solver (``solvers.independent.reference``, plain numpy as well) it takes the
-spiral's arc length and points.
+spiral's arc length, and its chain step for the handles behind a handle on the
+in-spiral, where the path is that spiral.
 
 The path
 --------
@@ -454,7 +455,13 @@ def _in_spiral_tail(
     reference solver (module docstring).
     """
     b = curve.b
-    theta = spiral.chain_behind(curve.pitch, links, _spiral_angle(b, curve.s_entry + u_front))[1:]
+    theta = spiral.chain_behind(curve.pitch, links, _spiral_angle(b, curve.s_entry + u_front))
+    r = b * theta
+    x, y = r * np.cos(theta), r * np.sin(theta)
+    missed = np.abs(np.hypot(np.diff(x, axis=0), np.diff(y, axis=0)) - links[:, None])
+    if not (missed <= _ROOT_TOL).all():  # the same acceptance as a traced handle's
+        raise RuntimeError(f"the in-spiral chain misses a link by {missed.max():.3e} m")
+    theta = theta[1:]
     return spiral.arc_length_b(b, theta) - curve.s_entry, _spiral_sample_at(b, theta, 1.0)
 
 
@@ -471,8 +478,9 @@ def chain_with_rates(
     head's way, and its absolute value is the handle's speed (rigid-bench rule).
     The same numbers as :func:`chain`, :func:`points` and :func:`rigid_bench_speeds`
     (with signs), without evaluating the path at the handles twice. ``max_trace``
-    caps the sphere-tracing steps per handle (RuntimeError beyond): a caller that
-    only asks whether the chain folds near a moment can give up sooner.
+    caps the sphere-tracing steps per traced handle (RuntimeError beyond; the
+    handles behind one on the in-spiral are not traced): a caller that only asks
+    whether the chain folds near a moment can give up sooner.
     """
     u, sample = _chain_sampled(curve, link_lengths, times, head_speed, max_trace)
     return u, sample[0], sample[1], _rigid_bench_rates(curve, u, head_speed, sample)

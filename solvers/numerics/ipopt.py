@@ -8,6 +8,8 @@ leaves this module.
 
 from __future__ import annotations
 
+import signal
+import threading
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -30,16 +32,48 @@ class SolveError(RuntimeError):
         self.status = status
         self.residual = residual
 
+    def __reduce__(self):
+        """Pickled with all three arguments, so that it crosses a process pool intact."""
+        return type(self), (str(self), self.status, self.residual)
+
 
 def casadi_interrupted(error: BaseException) -> bool:
     """Whether ``error`` is Ctrl-C inside a CasADi call, which CasADi turns into a RuntimeError.
 
-    CasADi checks for signals while it evaluates (and while Ipopt runs) and
-    raises its own error, whose message ends with the name of the Python
-    exception it stopped for. Callers that must stop on Ctrl-C (the CLI, a
-    study) treat such an error as ``KeyboardInterrupt``, not as a failure.
+    CasADi checks for signals while it evaluates a function and raises its own
+    error, whose message ends with the name of the Python exception it stopped
+    for. Callers that must stop on Ctrl-C (the CLI, a study) treat such an
+    error as ``KeyboardInterrupt``, not as a failure. (Ctrl-C while Ipopt
+    iterates ends the solve with a status instead; :meth:`IpoptProblem.solve`
+    turns that into ``KeyboardInterrupt`` itself.)
     """
     return isinstance(error, RuntimeError) and str(error).rstrip().endswith("KeyboardInterrupt")
+
+
+_SIGINTS = [0]
+"""How many Ctrl-C the counting handler has seen (see :func:`_count_sigints`)."""
+
+
+def _counting_handler(signum: int, frame) -> None:
+    _SIGINTS[0] += 1
+    signal.default_int_handler(signum, frame)  # raises KeyboardInterrupt, as always
+
+
+def _count_sigints() -> int:
+    """The Ctrl-C seen so far, counting from now on if Python's own handler is installed.
+
+    Ctrl-C while Ipopt iterates runs Python's handler inside CasADi, which
+    swallows the KeyboardInterrupt and ends the solve with the status
+    ``NonIpopt_Exception_Thrown``: only a handler that also counts tells that
+    apart from a failure. It behaves as Python's own otherwise, and replaces
+    it only in the main thread and only if nobody else has set one.
+    """
+    if (
+        threading.current_thread() is threading.main_thread()
+        and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    ):
+        signal.signal(signal.SIGINT, _counting_handler)
+    return _SIGINTS[0]
 
 
 @dataclass(frozen=True)
@@ -137,8 +171,19 @@ class IpoptProblem:
         lbx: np.ndarray | float = -np.inf,
         ubx: np.ndarray | float = np.inf,
     ) -> Solution:
-        """Solve from ``x0`` and check the result; raise :class:`SolveError` if bad."""
-        out = self.solver(x0=x0, p=p, lbg=lbg, ubg=ubg, lbx=lbx, ubx=ubx)
+        """Solve from ``x0`` and check the result; raise :class:`SolveError` if bad.
+
+        Ctrl-C during the solve raises ``KeyboardInterrupt`` (not a failure).
+        """
+        seen = _count_sigints()
+        try:
+            out = self.solver(x0=x0, p=p, lbg=lbg, ubg=ubg, lbx=lbx, ubx=ubx)
+        except RuntimeError as error:
+            if casadi_interrupted(error) or _SIGINTS[0] > seen:
+                raise KeyboardInterrupt(f"{self.name}: interrupted") from error
+            raise
+        if _SIGINTS[0] > seen:
+            raise KeyboardInterrupt(f"{self.name}: interrupted while Ipopt iterated")
         stats = self.solver.stats()
         status = str(stats["return_status"])
         x = np.asarray(out["x"], float).ravel()
