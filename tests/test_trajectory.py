@@ -273,20 +273,19 @@ def test_cached_guess_map_equals_chain_guess():
     assert np.array_equal(got, chain_guess(solver.guess, head, spiral.params))
 
 
-def test_threaded_slices_give_the_serial_numbers_bit_for_bit(monkeypatch):
-    """A large model evaluates its slices on threads; the answer does not change at all."""
-    import solvers.numerics.trajectory as trajectory
+def test_threaded_slices_give_the_serial_numbers_bit_for_bit():
+    """Slices evaluated on two threads: the answer does not change at all."""
+    from solvers.numerics.trajectory import THREADED_SLICES, THREADS, threads_for
 
     small = Dragon(n_benches=12)
-    times = np.linspace(0.0, 60.0, trajectory.THREADED_SLICES)
-    monkeypatch.setattr(trajectory, "THREADS", 2)
-    threaded = TrajectorySolver(ArchimedeanSpiral(0.55), small, times.size)
-    monkeypatch.setattr(trajectory, "THREADS", 1)
+    times = np.linspace(0.0, 60.0, 70)
+    threaded = TrajectorySolver(ArchimedeanSpiral(0.55), small, times.size, threads=2)
     serial = TrajectorySolver(ArchimedeanSpiral(0.55), small, times.size)
     assert (threaded.threads, serial.threads) == (2, 1)
     a, b = (s.solve(times, 1.0, 32 * math.pi) for s in (threaded, serial))
     for field in ("u", "du_dt", "x", "y", "vx", "vy"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    assert threads_for(THREADED_SLICES - 1) == 1 and threads_for(THREADED_SLICES) == THREADS
 
 
 def test_ctrl_c_while_ipopt_iterates_is_an_interrupt_not_a_failure():

@@ -3,9 +3,11 @@
 ``TrajectorySolver`` builds the mapped chain NLP once for a path kind, a dragon
 and a number of time slices; ``solve`` can then be called for any times, head
 speed, head start and path shape constants (another pitch) without rebuilding.
-A model of :data:`THREADED_SLICES` slices or more evaluates them on
-:data:`THREADS` threads (CasADi's threaded ``map``): the slices are
-independent, so every number is the serial one, bit for bit.
+A solver made with ``threads`` > 1 evaluates the slices on that many threads
+(CasADi's threaded ``map``): the slices are independent, so every number is the
+serial one, bit for bit. The turnaround's solver does so for large models
+(:func:`threads_for`), whose slices are costly; the spiral's slices are cheap
+enough that starting threads costs more than it saves.
 
 Speeds come from the implicit-function theorem. The chain equations g(u, t) = 0
 hold at every instant, so dg/du du/dt + dg/dt = 0 and
@@ -44,9 +46,20 @@ RIGID_BENCH_TOL = 1e-9
 TRAJECTORY_SETTINGS = IpoptSettings(quasi_newton=True)
 
 THREADED_SLICES = 64
-"""From this many time slices on, the slices are evaluated on :data:`THREADS` threads."""
+"""From this many time slices on, :func:`threads_for` spreads costly slices over threads."""
 THREADS = min(2, os.cpu_count() or 1)
 """Threads that evaluate the slices of a large model (the same numbers, bit for bit)."""
+
+
+def threads_for(n_times: int) -> int:
+    """Threads for a model of ``n_times`` costly slices: :data:`THREADS` from
+    :data:`THREADED_SLICES` slices on, else 1.
+
+    Measured on two cores (``python -m experiments.benchmark --only NLP``): the
+    turnaround's 201 slices build and solve in 0.95 s instead of 1.19 s on two
+    threads, the spiral's 301 in 0.59 s instead of 0.51 s.
+    """
+    return THREADS if n_times >= THREADED_SLICES else 1
 
 
 @dataclass(frozen=True)
@@ -93,6 +106,8 @@ class TrajectorySolver:
     settings
         Ipopt settings; the default uses the limited-memory Hessian, which is
         exact enough for a square system (see :class:`IpoptSettings`).
+    threads
+        Threads that evaluate the slices (1: in this thread).
     """
 
     def __init__(
@@ -101,11 +116,12 @@ class TrajectorySolver:
         dragon: Dragon,
         n_times: int,
         settings: IpoptSettings = TRAJECTORY_SETTINGS,
+        threads: int = 1,
     ) -> None:
         started = time.perf_counter()
         self.path = path
         self.dragon = dragon
-        self.threads = THREADS if n_times >= THREADED_SLICES else 1
+        self.threads = threads
         self.model = trajectory_nlp(path, dragon, n_times, self.threads)
         self.problem = IpoptProblem(self.model.nlp, settings, "trajectory")
         self.guess = chain_guess_function(path, dragon)

@@ -37,7 +37,7 @@ from formulation.turnaround import (
 from formulation.validation import require_positive
 from solvers.independent import turnaround_reference as reference
 from solvers.numerics.path_eval import PathEvaluator
-from solvers.numerics.trajectory import Trajectory, TrajectorySolver
+from solvers.numerics.trajectory import Trajectory, TrajectorySolver, threads_for
 from solvers.numerics.verification import Agreement, compare
 
 GUESS_SECANT_STEPS = 8
@@ -250,14 +250,17 @@ def secant_chain_guess_function(path: Path, dragon: Dragon) -> ca.Function:
 class TurnaroundSolver(TrajectorySolver):
     """:class:`TrajectorySolver` on a :class:`TurnaroundPath`, with a converged guess.
 
-    The only change is the initial guess (:func:`secant_chain_guess_function`,
-    which replaces the parent's ``guess`` after it is built); equations, Ipopt
+    The only changes are the initial guess (:func:`secant_chain_guess_function`,
+    which replaces the parent's ``guess`` after it is built) and the threads:
+    a slice of this path is costly (a spiral inversion and an arc per handle),
+    so a large model spreads them over threads
+    (:func:`solvers.numerics.trajectory.threads_for`); equations, Ipopt
     settings, checks and speeds are the parent's.
     """
 
     def __init__(self, dragon: Dragon, n_times: int) -> None:
         path = TurnaroundPath(s_curve(1.7, 4.5, 2.0))  # shape constants come with each solve
-        super().__init__(path, dragon, n_times)
+        super().__init__(path, dragon, n_times, threads=threads_for(n_times))
         started = time.perf_counter()
         self.guess = secant_chain_guess_function(path, dragon)
         self.build_seconds += time.perf_counter() - started
