@@ -32,11 +32,12 @@ def test_benchmark_takes_medians_and_every_case_has_a_known_target():
 
 def test_the_yardstick_writes_the_independent_solution(tmp_path):
     """The plain script fills result1.xlsx with the reference solver's numbers, by hand."""
-    plain_q1.main(tmp_path)
+    plain_q1.main(tmp_path, seconds=5)  # the benchmark fills all 301 seconds
     book = openpyxl.load_workbook(tmp_path / "result1.xlsx", read_only=True)
-    head = next(book["位置"].iter_rows(min_row=2, max_row=2, min_col=2, values_only=True))
+    rows = book["位置"].iter_rows(min_row=2, max_row=2, min_col=2, max_col=6, values_only=True)
+    head = next(rows)
     theta = reference.spiral_chain(
-        0.55, np.r_[2.86, np.full(222, 1.65)], np.arange(301.0), 1.0, 32 * math.pi
+        0.55, np.r_[2.86, np.full(222, 1.65)], np.arange(5.0), 1.0, 32 * math.pi
     )
     x, _ = reference.spiral_points(0.55, theta)
     assert head[0] == pytest.approx(8.8, abs=5e-7)  # the head at t = 0, by hand

@@ -20,9 +20,13 @@ from formulation.dragon import Dragon
 from solvers.independent import reference
 
 
-def main(out: Path) -> None:
-    """Solve Task 1 with numpy and write ``out/result1.xlsx`` with openpyxl."""
-    times = np.arange(301.0)
+def main(out: Path, seconds: int = 301) -> None:
+    """Solve Task 1 with numpy and write ``out/result1.xlsx`` with openpyxl.
+
+    ``seconds``: the first columns of the template filled (all 301 for the
+    benchmark; a test checks a few).
+    """
+    times = np.arange(float(seconds))
     links = np.asarray(Dragon().link_lengths)
     theta = reference.spiral_chain(0.55, links, times, 1.0, 32 * math.pi)
     x, y = reference.spiral_points(0.55, theta)
