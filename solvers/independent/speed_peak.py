@@ -109,9 +109,16 @@ class IndependentPeak:
 def reference_ratios(
     curve: reference.SCurve, link_lengths: np.ndarray, times: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Handles' parameters and rigid-bench speed ratios at ``times`` (n_handles x n_times)."""
-    u = reference.chain(curve, np.asarray(link_lengths), np.asarray(times, float), 1.0)
-    return u, reference.rigid_bench_speeds(curve, u, 1.0)
+    """Handles' parameters and rigid-bench speed ratios at ``times`` (n_handles x n_times).
+
+    The rates come from the same chain solve, from the points and tangents it
+    evaluated at the handles (``chain_with_rates``), not from the path sampled
+    again at the handles' parameters.
+    """
+    u, _, _, rate = reference.chain_with_rates(
+        curve, np.asarray(link_lengths), np.asarray(times, float), 1.0
+    )
+    return u, np.abs(rate)
 
 
 def _zoom(
