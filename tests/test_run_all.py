@@ -153,7 +153,7 @@ def _sleep_and_mark(path: str) -> None:
     import pathlib
     import time
 
-    time.sleep(0.6)
+    time.sleep(0.4)
     pathlib.Path(path).touch()
 
 
@@ -169,6 +169,6 @@ def test_an_abandoned_pool_runs_nothing_more(tmp_path):
         jobs[0].result()  # the first two have run, the other four wait
         started = time.perf_counter()
         abandon(pool)
-    assert time.perf_counter() - started < 0.5  # not another 0.6 s per queued pair
-    time.sleep(0.9)  # a job that went on would have marked its file by now
+    assert time.perf_counter() - started < 0.35  # not another 0.4 s per queued pair
+    time.sleep(0.6)  # a job that went on would have marked its file by now
     assert marks[0].exists() and sum(mark.exists() for mark in marks) <= 2

@@ -90,18 +90,23 @@ def test_a_bad_file_is_one_line_exit_2_and_no_output(tmp_path, text, needle):
     assert not out.exists()
 
 
-def test_a_missing_file_and_bad_json(tmp_path):
+def test_a_missing_file_and_bad_json(tmp_path, capsys):
+    """Refused by name with exit code 2 and nothing written (in this process: the
+    console script's own process is tested by the other files' runs)."""
+    from experiments.cli import main
+
     out = tmp_path / "out"
-    done = _cli("q1", "--scenario", str(tmp_path / "nope.toml"), "--out", str(out))
-    assert done.returncode == 2 and "does not exist" in done.stderr and not out.exists()
     bad = tmp_path / "bad.json"
     bad.write_text("{pitch: 1}", encoding="utf-8")
-    done = _cli("q1", "--scenario", str(bad), "--out", str(out))
-    assert done.returncode == 2 and "not valid JSON" in done.stderr and not out.exists()
     nan = tmp_path / "nan.json"
     nan.write_text('{"scenario": {"pitch": NaN}}', encoding="utf-8")
-    done = _cli("q1", "--scenario", str(nan), "--out", str(out))
-    assert done.returncode == 2 and "key 'pitch'" in done.stderr and not out.exists()
+    for path, needle in (
+        (tmp_path / "nope.toml", "does not exist"),
+        (bad, "not valid JSON"),
+        (nan, "key 'pitch'"),
+    ):
+        assert main(["q1", "--scenario", str(path), "--out", str(out)]) == 2, needle
+        assert needle in capsys.readouterr().err and not out.exists()
 
 
 KEY_VALUES = st.one_of(
