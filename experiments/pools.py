@@ -8,6 +8,7 @@ not depend on where they run.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import time
 from collections.abc import Callable
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
@@ -25,6 +26,9 @@ class InProcess(Executor):
             future.set_exception(error)
         return future
 
+
+SIDE_BY_SIDE = min(2, os.cpu_count() or 1)
+"""Processes the experiment scripts use side by side by default: two, or one on one core."""
 
 _IN_POOL_WORKER = False
 """True in a process of a :func:`local_pool` (set by its initializer)."""
@@ -66,11 +70,6 @@ def abandon(pool: Executor) -> None:
         pool.shutdown(wait=False, cancel_futures=True)
         for worker in workers:
             worker.terminate()
-
-
-def inside_pool_worker() -> bool:
-    """Whether this process is a worker of a :func:`local_pool` (its jobs then run in it)."""
-    return _IN_POOL_WORKER
 
 
 def _mark_worker() -> None:

@@ -14,7 +14,6 @@ further sections with no change to the existing ones.
 
 from __future__ import annotations
 
-import os
 import sys
 from concurrent.futures import Future
 from pathlib import Path
@@ -24,7 +23,7 @@ import numpy as np
 
 from experiments.atomic import atomic_write_json
 from experiments.figures import save_figure
-from experiments.pools import abandon, inside_pool_worker, local_pool, timed
+from experiments.pools import SIDE_BY_SIDE, InProcess, abandon, local_pool, timed
 from experiments.progress import Progress
 from experiments.tables import table_handles, write_table
 from experiments.tasks import BY_NAME
@@ -47,9 +46,6 @@ LENGTH_RATIOS = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0)
 """Ratios r1 / r2 at which the S-curve's length is tabulated."""
 LENGTH_TOL = 1e-9
 """Lengths (m) closer than this count as equal in the shortening verdict."""
-WORKERS = min(2, os.cpu_count() or 1)
-"""Processes of a run: with two, the shortest S-curve (its shape NLP, motion and
-certificate, which need nothing of the rest) is found in a second process meanwhile."""
 
 
 def run(
@@ -57,15 +53,17 @@ def run(
 ) -> dict:
     """Compute Task 4 and write its files into ``out``; return the summary.
 
-    ``settings`` is None: Task 4 has no settings beyond its scenario. The
-    shortest S-curve is found side by side with the rest (:data:`WORKERS`);
-    it is the same in either process.
+    ``settings`` is None: Task 4 has no settings beyond its scenario. With two
+    cores the shortest S-curve (its shape NLP, motion and certificate, which
+    need nothing of the rest) is found in a second process meanwhile; it is the
+    same in either process.
     """
     progress = progress or Progress("q4", stream=None)
     times = task_times(scenario)
-    if WORKERS < 2 or inside_pool_worker():  # (in a pool, the others use the cores)
+    pool = local_pool(SIDE_BY_SIDE)
+    if isinstance(pool, InProcess):  # one core, or this is already a pool's worker
         return _run(scenario, settings, Path(out), progress, times, None)
-    with local_pool(WORKERS) as pool:  # one job: one process is started
+    with pool:  # one job: one process is started
         # the bound method: the other process imports the solvers only, not this script
         shorter = pool.submit(timed, scenario.shortest, times=times)
         try:

@@ -11,12 +11,11 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import os
 import sys
 from pathlib import Path
 
 from experiments.atomic import atomic_write_text
-from experiments.pools import abandon, local_pool
+from experiments.pools import SIDE_BY_SIDE, abandon, local_pool
 from experiments.progress import Progress
 from experiments.tasks import TASKS
 from formulation.dragon import CONTEST_DRAGON, Dragon
@@ -39,9 +38,8 @@ def run(dragon: Dragon, settings: None, out: Path, progress: Progress | None = N
     out = Path(out)
     fields = dataclasses.asdict(dragon)
     stream = progress.stream if progress else None
-    workers = min(2, os.cpu_count() or 1)
     done: dict[str, tuple[dict, float]] = {}
-    with local_pool(workers) as pool:
+    with local_pool(SIDE_BY_SIDE) as pool:
         jobs = {name: pool.submit(_run_task, name, fields, out) for name in LONGEST_FIRST}
         jobs[ANIMATION] = pool.submit(_animate, out)
         try:

@@ -82,20 +82,20 @@ def test_local_pool_runs_jobs_here_or_in_fresh_processes_with_the_same_results()
         assert pool.submit(math.hypot, 3.0, 4.0).result() == 5.0
 
 
-def _nested_pool_kind() -> tuple[bool, str]:
-    from experiments.pools import inside_pool_worker, local_pool
+def _nested_pool_kind() -> str:
+    from experiments.pools import local_pool
 
     with local_pool(2) as pool:
-        return inside_pool_worker(), type(pool).__name__
+        return type(pool).__name__
 
 
 def test_a_pool_inside_a_pool_worker_runs_its_jobs_in_that_worker():
     """The outer pool keeps the cores busy: a nested pool spawns nothing (bench-dragon all, q4)."""
-    from experiments.pools import inside_pool_worker, local_pool
+    from experiments.pools import local_pool
 
-    assert not inside_pool_worker()
+    assert _nested_pool_kind() == "ProcessPoolExecutor"  # here, outside any pool
     with local_pool(2) as pool:
-        assert pool.submit(_nested_pool_kind).result() == (True, "InProcess")
+        assert pool.submit(_nested_pool_kind).result() == "InProcess"
 
 
 def _raise_solve_error() -> None:

@@ -456,13 +456,13 @@ def _in_spiral_tail(
     """
     b = curve.b
     theta = spiral.chain_behind(curve.pitch, links, _spiral_angle(b, curve.s_entry + u_front))
-    r = b * theta
-    x, y = r * np.cos(theta), r * np.sin(theta)
+    sample = _spiral_sample_at(b, theta, 1.0)  # row 0: the front handle, for the check
+    x, y = sample[0], sample[1]
     missed = np.abs(np.hypot(np.diff(x, axis=0), np.diff(y, axis=0)) - links[:, None])
     if not (missed <= _ROOT_TOL).all():  # the same acceptance as a traced handle's
         raise RuntimeError(f"the in-spiral chain misses a link by {missed.max():.3e} m")
-    theta = theta[1:]
-    return spiral.arc_length_b(b, theta) - curve.s_entry, _spiral_sample_at(b, theta, 1.0)
+    u = spiral.arc_length_b(b, theta[1:]) - curve.s_entry
+    return u, tuple(part[1:] for part in sample)
 
 
 def chain_with_rates(
