@@ -273,6 +273,26 @@ def test_cached_guess_map_equals_chain_guess():
     assert np.array_equal(got, chain_guess(solver.guess, head, spiral.params))
 
 
+def test_sparse_fallback_gives_the_forward_substitution_rates():
+    """The general sparse solve (for a Jacobian that is not the chain's) agrees with the
+    bidiagonal forward substitution on the same system."""
+    from solvers.numerics.trajectory import _forward_substitution, _sparse_solve
+
+    small = Dragon(n_benches=12)
+    times = np.array([0.0, 20.0, 40.0])
+    solver = TrajectorySolver(ArchimedeanSpiral(0.55), small, times.size)
+    moving = solver.solve(times, 1.0, 32 * math.pi)
+    q = solver.model.layout.pack(solver.path.params, 1.0, 32 * math.pi)
+    dg_du, dg_dt = solver.model.sensitivity(moving.u, times.reshape(1, -1), q)
+    rows, cols = solver._sensitivity_pattern()
+    values, rhs = np.asarray(dg_du.nonzeros()), -np.asarray(dg_dt, float)
+    n = small.n_handles
+    general = solver.model.unpack(_sparse_solve(rows + n * (cols // n), cols, values, rhs))
+    chain = _forward_substitution(rows, cols % n, cols // n, values, rhs)
+    np.testing.assert_allclose(general, chain, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(chain, moving.du_dt, rtol=0, atol=0)
+
+
 def test_threaded_slices_give_the_serial_numbers_bit_for_bit():
     """Slices evaluated on two threads: the answer does not change at all."""
     from solvers.numerics.trajectory import THREADED_SLICES, THREADS, threads_for

@@ -29,8 +29,6 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from formulation.dragon import Dragon
 from formulation.paths import Path
@@ -256,8 +254,7 @@ class TrajectorySolver:
         local = cols % n
         if np.all((rows == local) | (rows == local + 1)):
             return _forward_substitution(rows, local, cols // n, values, rhs)
-        jacobian = sp.csc_matrix((values, (rows + n * (cols // n), cols)), shape=(n * blocks,) * 2)
-        return self.model.unpack(spla.spsolve(jacobian, rhs.T.ravel()))
+        return self.model.unpack(_sparse_solve(rows + n * (cols // n), cols, values, rhs))
 
     def _sensitivity_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         """(rows, cols) of the nonzeros of dg/du, read once per solver.
@@ -291,6 +288,21 @@ def _forward_substitution(rows, cols, blocks, values, rhs) -> np.ndarray:
     for k in range(1, n):
         rates[k] = (rhs[k] - below[k] * rates[k - 1]) / diagonal[k]
     return rates
+
+
+def _sparse_solve(rows, cols, values, rhs) -> np.ndarray:
+    """Solve the stacked chain systems dg/du du/dt = rhs by a sparse LU (any pattern).
+
+    The fallback for a model whose Jacobian is not the chain's bidiagonal one.
+    scipy.sparse is imported here, not with the module: it costs about 0.2 s at
+    start-up, and every chain model so far takes the forward substitution.
+    """
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    size = rhs.size
+    jacobian = sp.csc_matrix((values, (rows, cols)), shape=(size, size))
+    return spla.spsolve(jacobian, rhs.T.ravel())
 
 
 def _rigid_bench_residual(x, y, vx, vy) -> float:
