@@ -42,10 +42,13 @@ from solvers.numerics.speed_window import (
 from solvers.numerics.trajectory import Trajectory
 from solvers.tasks.turnaround import supported_times, turnaround_trajectory
 
-SCAN_STEP = 0.5
+SCAN_STEP = 1.0
 """Grid step (s) of the scan over the whole window. On the contest's path grids of 0.1 to
-2 s bracket the peak at every phase (``q5.json``, ``bracket_check``; docs/05-speed-limit.md);
-0.5 s costs about 6 s of the run and brackets it within 2 s."""
+2 s bracket the peak at every phase (``q5.json``, ``bracket_check``; docs/05-speed-limit.md).
+The scan is the costliest step and its cost is proportional to its samples; a coarser grid
+widens the bracket, which the fine scan pays for. Measured on the contest (one run each,
+fresh processes): the whole of ``speed_limit(parallel=True)`` took 8.6, 7.2, 6.8 and 7.4 s
+at 0.5, 1, 1.5 and 2 s. 1 s is nearly the best and among the grids the run re-checks."""
 FINE_STEP = 0.02
 """Grid step (s) of the second scan, inside the bracket."""
 END_GAP = 1e-7
