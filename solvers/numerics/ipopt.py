@@ -115,6 +115,10 @@ class IpoptSettings:
         """The option dictionary for ``casadi.nlpsol``."""
         opts = {
             "print_time": False,
+            # CasADi's default computes the multipliers of the parameters after every solve
+            # (a reverse sweep through the whole NLP): nothing here reads them, and at
+            # 471 slices of the turnaround it was half the time of a solve (0.65 -> 0.32 s).
+            "calc_lam_p": False,
             "ipopt.sb": "yes",
             "ipopt.print_level": 5 if self.verbose else 0,
             "ipopt.tol": self.tol,
