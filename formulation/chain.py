@@ -18,6 +18,7 @@ certified afterwards (``solvers.numerics.roots``).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -84,8 +85,24 @@ def chain_function(path: Path, dragon: Dragon) -> tuple[ca.Function, SliceLayout
     """The slice residual as a CasADi Function ``chain(u, t, q) -> g``.
 
     Built on SX (scalar expressions), which is what makes the mapped NLP and its
-    derivatives cheap to evaluate.
+    derivatives cheap to evaluate. Built once per (path, dragon) and process, as
+    is :func:`chain_jacobian_function` of it: a Function never changes, every
+    model built on it reads the path's constants from ``q``, and building the
+    two took about 0.1 s each for the turnaround, at every solver and NLP build.
+    A path that cannot be hashed gets a new Function at every call.
     """
+    try:
+        return _cached_chain_function(path, dragon)
+    except TypeError:  # unhashable: nothing to key a cache on
+        return _build_chain_function(path, dragon)
+
+
+@functools.lru_cache(maxsize=32)
+def _cached_chain_function(path: Path, dragon: Dragon) -> tuple[ca.Function, SliceLayout]:
+    return _build_chain_function(path, dragon)
+
+
+def _build_chain_function(path: Path, dragon: Dragon) -> tuple[ca.Function, SliceLayout]:
     layout = SliceLayout(n_path_params=len(path.params))
     u = ca.SX.sym("u", dragon.n_handles)
     t = ca.SX.sym("t")
@@ -94,6 +111,7 @@ def chain_function(path: Path, dragon: Dragon) -> tuple[ca.Function, SliceLayout
     return ca.Function("chain", [u, t, q], [g], ["u", "t", "q"], ["g"]), layout
 
 
+@functools.lru_cache(maxsize=32)
 def chain_jacobian_function(chain: ca.Function) -> ca.Function:
     """``chain_jacobian(u, t, q) -> (dg_du, dg_dt)`` of one time slice.
 

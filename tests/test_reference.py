@@ -486,3 +486,31 @@ def _sphere_traced(ref, curve, times):
         rows.append(front)
     sample = tuple(np.stack(part) for part in zip(*rows, strict=True))
     return u, sample[0], sample[1], ref._rigid_bench_rates(curve, u, 1.0, sample)
+
+
+def test_bisection_finds_the_root_to_the_last_bit():
+    """sqrt(2) as the root of x^2 - 2: the bracket ends next to it (numpy's sqrt is exact)."""
+    from solvers.independent.bisection import bisect_root
+
+    root = bisect_root(lambda x: x * x - 2.0, 0.0, 2.0)
+    assert abs(root - math.sqrt(2.0)) <= math.ulp(math.sqrt(2.0))
+    assert bisect_root(lambda x: 2.0 - x * x, 0.0, 2.0) == pytest.approx(math.sqrt(2.0), abs=4e-16)
+    assert bisect_root(lambda x: x - 1.0, 1.0, 3.0) == 1.0  # a zero at an end
+    coarse = bisect_root(lambda x: x - 0.3, 0.0, 1.0, xtol=1e-3)
+    assert abs(coarse - 0.3) <= 1e-3
+
+
+@pytest.mark.parametrize(
+    ("lo", "hi", "xtol", "match"),
+    [
+        (1.0, 0.0, 0.0, "lo < hi"),
+        (0.0, math.inf, 0.0, "finite"),
+        (0.0, 1.0, -1.0, "xtol"),
+        (2.0, 3.0, 0.0, "change sign"),
+    ],
+)
+def test_bisection_refuses_a_bad_bracket(lo, hi, xtol, match):
+    from solvers.independent.bisection import bisect_root
+
+    with pytest.raises(ValueError, match=match):
+        bisect_root(lambda x: x - 1.0, lo, hi, xtol)

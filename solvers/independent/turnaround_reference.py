@@ -2,7 +2,7 @@
 
 A second implementation of the whole Task 4 model, used to check the CasADi
 one. It shares no code with ``formulation``: its own construction of the
-S-curve (with ``scipy.optimize.brentq``), its own point and tangent functions,
+S-curve (by bisection, :mod:`solvers.independent.bisection`), its own point and tangent functions,
 its own handle-by-handle chain solver and its own speeds. From the Task 1
 reference solver (``solvers.independent.reference``, plain numpy as well) it takes the
 spiral's arc length, and its chain step for the handles behind a handle on the
@@ -44,7 +44,7 @@ p(theta_X).n1 = -b theta_E sin(atan theta_E) - b theta_X sin(atan theta_X) < 0,
 since p(theta).e(psi + pi/2) = -b theta sin(psi - theta) and psi - theta =
 atan theta (mod 2 pi). Either way F < 0 for large r2, and a convex, non-increasing
 F that is positive at 0 has exactly one root (it can only be constant at its
-negative limit): ``brentq`` brackets it, after the upper end is doubled until
+negative limit): bisection finds it to the last bit, after the upper end is doubled until
 F < 0. The tangent point is J = C1 + r1 (C2 - C1) / |C2 - C1|; the turning angles
 are read off P, J and X with ``atan2``, in the arcs' senses, in (0, 2 pi): an arc
 may turn by more than pi (asymmetric curves with one end far out do).
@@ -82,10 +82,10 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.optimize import brentq
 
 from formulation.validation import require_positive
 from solvers.independent import reference as spiral
+from solvers.independent.bisection import bisect_root
 
 __all__ = [
     "SCurve",
@@ -252,7 +252,7 @@ def construct_s_curve(
         hi *= 2
         if hi > 1e12 * radius:
             raise ValueError("no S-curve: the tangency equation has no root")
-    r2 = brentq(mismatch, 0.0, hi, xtol=1e-300, rtol=1e-15, maxiter=500)
+    r2 = bisect_root(mismatch, 0.0, hi)
     c1, c2 = entry + k * r2 * n1, exit_ + r2 * n2
     joint = c1 + k * r2 * (c2 - c1) / np.linalg.norm(c2 - c1)
 

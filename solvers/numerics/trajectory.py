@@ -122,10 +122,18 @@ class TrajectorySolver:
         self.threads = threads
         self.model = trajectory_nlp(path, dragon, n_times, self.threads)
         self.problem = IpoptProblem(self.model.nlp, settings, "trajectory")
-        self.guess = chain_guess_function(path, dragon)
+        self.guess = self.guess_function(path, dragon)
         self._guess_map: tuple[ca.Function, ca.Function] | None = None
         self._pattern: tuple[np.ndarray, np.ndarray] | None = None
         self.build_seconds = time.perf_counter() - started
+
+    def guess_function(self, path: Path, dragon: Dragon) -> ca.Function:
+        """``guess(u_head, q) -> u``, the initial guess of every slice (built once per solver).
+
+        The default is :func:`solvers.numerics.initial_guess.chain_guess_function`;
+        a subclass for a path with tighter bends may return a better one.
+        """
+        return chain_guess_function(path, dragon)
 
     def solve(
         self,

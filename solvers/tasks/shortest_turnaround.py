@@ -5,7 +5,7 @@ variable: minimise the S-curve's length subject to the dragon's chain at the
 moment of the contest curve's nearest miss, a separating line for every pair
 of benches within ``NEAR_GAP`` then, and the head's bench fitting both arcs.
 Its answer is checked against :func:`solvers.tasks.turnaround.shortest_entry` (the
-same optimum from the closed form by Brent's method on the arc-fit
+same optimum from the closed form by bisection on the arc-fit
 constraint), and the whole motion along it by the exact certificate (the
 non-overlap condition at every moment, not only the one in the NLP).
 """

@@ -17,13 +17,11 @@ from __future__ import annotations
 
 import functools
 import math
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import brentq
 
 from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.paths import ArchimedeanSpiral, Path
@@ -36,6 +34,7 @@ from formulation.turnaround import (
 )
 from formulation.validation import require_positive
 from solvers.independent import turnaround_reference as reference
+from solvers.independent.bisection import bisect_root
 from solvers.numerics.path_eval import PathEvaluator
 from solvers.numerics.trajectory import Trajectory, TrajectorySolver, threads_for
 from solvers.numerics.verification import Agreement, compare
@@ -251,7 +250,7 @@ class TurnaroundSolver(TrajectorySolver):
     """:class:`TrajectorySolver` on a :class:`TurnaroundPath`, with a converged guess.
 
     The only changes are the initial guess (:func:`secant_chain_guess_function`,
-    which replaces the parent's ``guess`` after it is built) and the threads:
+    built in the parent's place by :meth:`guess_function`) and the threads:
     a slice of this path is costly (a spiral inversion and an arc per handle),
     so a large model spreads them over threads
     (:func:`solvers.numerics.trajectory.threads_for`); equations, Ipopt
@@ -261,9 +260,9 @@ class TurnaroundSolver(TrajectorySolver):
     def __init__(self, dragon: Dragon, n_times: int) -> None:
         path = TurnaroundPath(s_curve(1.7, 4.5, 2.0))  # shape constants come with each solve
         super().__init__(path, dragon, n_times, threads=threads_for(n_times))
-        started = time.perf_counter()
-        self.guess = secant_chain_guess_function(path, dragon)
-        self.build_seconds += time.perf_counter() - started
+
+    def guess_function(self, path: Path, dragon: Dragon) -> ca.Function:
+        return secant_chain_guess_function(path, dragon)
 
 
 @functools.lru_cache(maxsize=8)
@@ -368,7 +367,7 @@ def shortest_entry(
     ratio above 1, the first below) must keep a radius
     of at least half the longest link for the head's bench to fit as its chord
     (:func:`check_dragon_fits`). This returns the entry where that binds (plus
-    ``FIT_MARGIN``), found by Brent's method on the entry radius.
+    ``FIT_MARGIN``), found by bisection on the entry radius.
 
     Raises
     ------
@@ -394,5 +393,5 @@ def shortest_entry(
     smallest = max(b * MIN_ENTRY_THETA, 1e-6)
     if spare(smallest) >= 0:
         return s_curve(pitch, radius, ratio, smallest / b)
-    entry = brentq(spare, smallest, b * contest.entry_theta, xtol=1e-13)
+    entry = bisect_root(spare, smallest, b * contest.entry_theta)
     return s_curve(pitch, radius, ratio, entry / b)
