@@ -596,6 +596,17 @@ def _checked_motion(times: np.ndarray, state, geometry: BenchGeometry) -> _Motio
     return _MotionBatch(times, *arrays)
 
 
+def _length(x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+    """sqrt(x^2 + y^2), elementwise.
+
+    Not ``np.hypot``, which guards against overflow that lengths in metres and
+    speeds in m/s never come near, and took seven times as long (24 ms against
+    3.3 ms for a million values): the certificate takes millions of lengths.
+    Both are within about an ulp of the exact value.
+    """
+    return np.sqrt(x * x + y * y)
+
+
 def _bench_data(times, x, y, vx, vy, geometry: BenchGeometry, needed=None) -> _Benches:
     """Centres, axes, radii and velocities of the benches from the handles' (n_handles, n_times).
 
@@ -605,7 +616,7 @@ def _bench_data(times, x, y, vx, vy, geometry: BenchGeometry, needed=None) -> _B
     computed, as the largest angular velocity and handle speed of each time are.
     """
     dx, dy = x[:-1] - x[1:], y[:-1] - y[1:]
-    d = np.hypot(dx, dy)
+    d = _length(dx, dy)
     ux, uy = dx / d, dy / d
     omega = (ux * (vy[:-1] - vy[1:]) - uy * (vx[:-1] - vx[1:])) / d
     scales = {
@@ -615,7 +626,7 @@ def _bench_data(times, x, y, vx, vy, geometry: BenchGeometry, needed=None) -> _B
         "omega": omega.ravel(),
         "hx": x,
         "hy": y,
-        "floor": _RATE_FLOOR * np.max(np.hypot(vx, vy), axis=0),
+        "floor": _RATE_FLOOR * np.max(_length(vx, vy), axis=0),
         "turn": np.max(np.abs(omega), axis=0),
     }
     if needed is None:
@@ -625,10 +636,10 @@ def _bench_data(times, x, y, vx, vy, geometry: BenchGeometry, needed=None) -> _B
             cx=(0.5 * (x[:-1] + x[1:])).ravel(),
             cy=(0.5 * (y[:-1] + y[1:])).ravel(),
             half_u=half_u.ravel(),
-            rho=np.hypot(half_u, 0.5 * geometry.width).ravel(),
+            rho=_length(half_u, 0.5 * geometry.width).ravel(),
             vcx=vcx.ravel(),
             vcy=vcy.ravel(),
-            speed=np.hypot(vcx, vcy).ravel(),
+            speed=_length(vcx, vcy).ravel(),
             **scales,
         )
     # the same arithmetic, at the needed benches only
@@ -639,8 +650,8 @@ def _bench_data(times, x, y, vx, vy, geometry: BenchGeometry, needed=None) -> _B
         fields[name][needed] = 0.5 * (a[bench, slot] + a[bench + 1, slot])
     half_u = 0.5 * d[bench, slot] + geometry.hole_offset
     fields["half_u"][needed] = half_u
-    fields["rho"][needed] = np.hypot(half_u, 0.5 * geometry.width)
-    fields["speed"][needed] = np.hypot(fields["vcx"][needed], fields["vcy"][needed])
+    fields["rho"][needed] = _length(half_u, 0.5 * geometry.width)
+    fields["speed"][needed] = _length(fields["vcx"][needed], fields["vcy"][needed])
     return _Benches(**fields, **scales)
 
 
@@ -678,9 +689,9 @@ def _pair_rates(benches: _Benches, ia, ib, dx, dy, rho_a, rho_b) -> tuple[np.nda
     wx = benches.vcx[ib] - benches.vcx[ia]
     wy = benches.vcy[ib] - benches.vcy[ia]
     om_a, om_b = benches.omega[ia], benches.omega[ib]
-    world = np.hypot(wx, wy)
-    in_a = np.hypot(wx + om_a * dy, wy - om_a * dx)  # |dv - omega_A J dc|
-    in_b = np.hypot(wx + om_b * dy, wy - om_b * dx)
+    world = _length(wx, wy)
+    in_a = _length(wx + om_a * dy, wy - om_a * dx)  # |dv - omega_A J dc|
+    in_b = _length(wx + om_b * dy, wy - om_b * dx)
     turn = np.abs(om_b - om_a)
     relative = np.minimum(world, np.minimum(in_a, in_b))
     rigid = np.minimum(
@@ -830,7 +841,7 @@ def _evaluate(
     dx = benches.cx[ib] - benches.cx[ia]
     dy = benches.cy[ib] - benches.cy[ia]
     rho_a, rho_b = benches.rho[ia], benches.rho[ib]
-    circle = np.hypot(dx, dy) - rho_a - rho_b
+    circle = _length(dx, dy) - rho_a - rho_b
     low = _lower_bounds(problem, record, benches, pair, slot, ia, ib, dx, dy, circle)
     record.n_evaluations += pair.size
     _record_bounds(record, benches, pair, slot, low)

@@ -182,7 +182,7 @@ def _bench_axes(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
             f"x and y must have the same shape (n_handles >= 2, ...), got {x.shape} and {y.shape}"
         )
     dx, dy = x[:-1] - x[1:], y[:-1] - y[1:]
-    d = np.hypot(dx, dy)
+    d = np.sqrt(dx * dx + dy * dy)
     if not np.all(d > 0):
         raise ValueError("x, y: the two handles of a bench must not coincide (distance > 0)")
     return x[:-1], y[:-1], x[1:], y[1:], dx / d, dy / d, d
@@ -295,8 +295,8 @@ def frames_from_corners(corners: np.ndarray) -> RectangleFrames:
     c0, c1, c2, c3 = (c[..., k, :] for k in range(4))
     along = 0.5 * (c0 + c1 - c2 - c3)  # m_0 - m_2
     across = 0.5 * (c0 + c3 - c1 - c2)  # m_3 - m_1
-    la = np.hypot(along[..., 0], along[..., 1])
-    lc = np.hypot(across[..., 0], across[..., 1])
+    la = np.sqrt(along[..., 0] ** 2 + along[..., 1] ** 2)
+    lc = np.sqrt(across[..., 0] ** 2 + across[..., 1] ** 2)
     ux, uy = _unit_or(along, la, -across[..., 1], across[..., 0], lc)
     vx, vy = -uy, ux
     centre = 0.25 * (c0 + c1 + c2 + c3)

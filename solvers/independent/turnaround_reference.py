@@ -306,7 +306,7 @@ def _spiral_sample_at(b: float, theta: np.ndarray, sign: float) -> tuple[np.ndar
     c, sn = np.cos(theta), np.sin(theta)
     r = b * theta
     ax, ay = b * (c - theta * sn), b * (sn + theta * c)
-    norm = np.hypot(ax, ay)
+    norm = np.sqrt(ax * ax + ay * ay)
     return sign * (r * c), sign * (r * sn), ax / norm, ay / norm
 
 
@@ -361,7 +361,7 @@ def _distance_and_slope(curve: SCurve, w: np.ndarray, px: np.ndarray, py: np.nda
     """f(w) = |p(w) - p_front|, df/dw, and the sample (x, y, tx, ty) of the path at w."""
     qx, qy, tx, ty = _sample(curve, w)
     dx, dy = qx - px, qy - py
-    f = np.hypot(dx, dy)
+    f = np.sqrt(dx * dx + dy * dy)  # not np.hypot: 7 times slower, no overflow to guard
     return f, (dx * tx + dy * ty) / f, (qx, qy, tx, ty)
 
 

@@ -67,7 +67,8 @@ def check_nearest_roots(
     else:
         front_x, front_y = (np.asarray(p, float)[:-1] for p in points)
         ahead_x, ahead_y = _samples_with_known_end(evaluator, inner, u, points)
-    distance = np.hypot(ahead_x - front_x[:, None, :], ahead_y - front_y[:, None, :])
+    ex, ey = ahead_x - front_x[:, None, :], ahead_y - front_y[:, None, :]
+    distance = np.sqrt(ex * ex + ey * ey)  # not np.hypot: 7 times slower, no overflow to guard
     links = dragon.link_lengths[:, None, None]
     shrinking = (np.diff(distance, axis=1) <= 0).any(axis=1)
     too_far = (distance[:, :-1, :] >= links).any(axis=1)
