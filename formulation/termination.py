@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from formulation.benches import bench_corners, separation
+from formulation.benches import pair_separations
 from formulation.chain import SliceLayout, chain_function
 from formulation.dragon import Dragon
 from formulation.paths import Path
@@ -105,9 +105,6 @@ def termination_nlp(
     shape, _, _ = layout.split(q)
     x, y = path.point(u, shape)
     rows = [chain(u, t, q)]
-    for p, (i, j) in enumerate(pairs):
-        a = bench_corners((x[i], y[i]), (x[i + 1], y[i + 1]), dragon)
-        b = bench_corners((x[j], y[j]), (x[j + 1], y[j + 1]), dragon)
-        rows.append(separation(a, b, angles[p], offsets[p]))
+    rows += pair_separations(x, y, pairs, angles, offsets, dragon)
     nlp = {"x": ca.vertcat(u, t, angles, offsets), "p": q, "f": -t, "g": ca.vertcat(*rows)}
     return TerminationNLP(nlp=nlp, layout=layout, pairs=pairs, n_handles=n)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from formulation.benches import bench_corners, separation
+from formulation.benches import pair_separations
 from formulation.chain import chain_function
 from formulation.dragon import Dragon
 from formulation.termination import SEPARATION_ROWS
@@ -103,10 +103,7 @@ def shortest_turnaround_nlp(
     shape = shape_parameters(pitch, theta, ratio)
     x, y = template.point(u, shape)
     rows = [chain(u, t, ca.vertcat(shape, speed, 0.0))]
-    for p, (i, j) in enumerate(pairs):
-        a = bench_corners((x[i], y[i]), (x[i + 1], y[i + 1]), dragon)
-        b = bench_corners((x[j], y[j]), (x[j + 1], y[j + 1]), dragon)
-        rows.append(separation(a, b, angles[p], offsets[p]))
+    rows += pair_separations(x, y, pairs, angles, offsets, dragon)
     half_link = float(dragon.link_lengths.max()) / 2 + margin
     rows += [half_link - shape[4], half_link - shape[9]]
     nlp = {
