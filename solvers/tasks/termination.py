@@ -303,15 +303,24 @@ def _confirm(result: Termination) -> None:
 
 @functools.lru_cache(maxsize=4)
 def _corner_function(dragon: Dragon) -> ca.Function:
-    """``corners(x, y) -> (cx, cy)``, each (n_benches, 4), from the formulation's corners."""
-    x = ca.SX.sym("x", dragon.n_handles)
-    y = ca.SX.sym("y", dragon.n_handles)
-    cx, cy = [], []
-    for j in range(dragon.n_benches):
-        corners = bench_corners((x[j], y[j]), (x[j + 1], y[j + 1]), dragon)
-        cx.append(ca.horzcat(*(c[0] for c in corners)))
-        cy.append(ca.horzcat(*(c[1] for c in corners)))
-    return ca.Function("corners", [x, y], [ca.vertcat(*cx), ca.vertcat(*cy)])
+    """``corners(front, rear) -> (cx, cy)`` of every bench, from the formulation's corners.
+
+    ``front`` and ``rear`` are (2, n_benches): the handles pinning each bench;
+    ``cx``, ``cy`` are (4, n_benches). One bench's expressions, mapped over the
+    benches: building the whole dragon's instead took 0.26 s.
+    """
+    front, rear = ca.SX.sym("front", 2), ca.SX.sym("rear", 2)
+    corners = bench_corners((front[0], front[1]), (rear[0], rear[1]), dragon)
+    cx, cy = (ca.vertcat(*(c[k] for c in corners)) for k in (0, 1))
+    one = ca.Function("bench_corners", [front, rear], [cx, cy])
+    return one.map(dragon.n_benches, "serial")
+
+
+def _corners(x: np.ndarray, y: np.ndarray, dragon: Dragon) -> tuple[np.ndarray, np.ndarray]:
+    """Corners (x, y) of every bench, each (n_benches, 4), for handles at ``x``, ``y``."""
+    handles = np.stack([x, y])
+    cx, cy = _corner_function(dragon)(handles[:, :-1], handles[:, 1:])
+    return np.asarray(cx).T, np.asarray(cy).T
 
 
 def candidate_pairs(
@@ -348,7 +357,7 @@ def separating_margins(
     Pairs whose circumscribed circles are more than ``CANDIDATE_GAP`` apart get
     the circles' gap, a lower bound too, without trying directions.
     """
-    cx, cy = (np.asarray(v) for v in _corner_function(dragon)(x, y))
+    cx, cy = _corners(np.asarray(x, float), np.asarray(y, float), dragon)
     centre = np.stack([cx.mean(axis=1), cy.mean(axis=1)], axis=1)
     reach = np.hypot(cx - centre[:, :1], cy - centre[:, 1:]).max(axis=1)
     margin = np.hypot(*(centre[i] - centre[j]).T) - reach[i] - reach[j]
