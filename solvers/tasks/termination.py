@@ -56,6 +56,11 @@ END_TOL = 1e-9
 """An NLP answer within this (s) of its interval's end sits on the end: no contact in it."""
 
 TERMINATION_SETTINGS = IpoptSettings(tol=1e-10, constr_viol_tol=1e-11, residual_tol=1e-10)
+CERTIFICATE_SETTINGS = cert.CertificateSettings(motion_batch=1024)
+"""One certificate alone: a call of the reference solver costs about as much as a thousand
+more times, so its rounds compute their points in fewer, larger calls. On the contest: 7
+calls instead of 14, 1.09 s -> 0.83 s, the same evaluations and the same bracket. (A sweep
+shares its calls among the pitches and keeps the default.)"""
 
 
 class NoContactError(ValueError):
@@ -144,7 +149,7 @@ def termination(
     _require_apart(start, dragon, t_start)
     t_end = reachable_time(dragon, pitch, start_turn, head_speed)
     motion = cert.spiral_motion(pitch, head_speed, 2 * math.pi * start_turn, dragon)
-    certificate = cert.certify(motion, dragon, t_start, t_end)
+    certificate = cert.certify(motion, dragon, t_start, t_end, CERTIFICATE_SETTINGS)
     clock["certificate"] = time.perf_counter() - started
     if not certificate.contact:
         raise NoContactError(
