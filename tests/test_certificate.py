@@ -20,6 +20,7 @@ from formulation.dragon import Dragon
 from solvers.independent import reference
 from solvers.independent.certificate import (
     CertificateSettings,
+    SpiralMotion,
     certify,
     certify_many,
     spiral_motion,
@@ -502,3 +503,25 @@ def test_any_bench_geometry_is_accepted():
     cert = certify(line_motion(0.0, 0.7, 2 * h + 1.1 * t_star, -0.4), plain, 0.0, 10.0)
     assert cert.contact and cert.pair == (0, 2)
     assert cert.t_lo - 1e-12 <= t_star <= cert.t_hi + 1e-12
+
+
+def test_rounds_ask_a_spiral_for_the_front_of_the_chain_only(monkeypatch):
+    """Near the contest's contact the rounds need benches 0..8 (and a few more) only, and a
+    spiral motion is asked for that prefix. The certificate is the one of the same motion
+    called for every handle (a plain callable): the prefix rows are the chain's own."""
+    motion = spiral_motion(PITCH, SPEED, THETA_START, DRAGON)
+    asked = []
+    many = SpiralMotion.many
+
+    def recording(motions, times, handles=None):
+        asked.extend(handles or [None])
+        return many(motions, times, handles)
+
+    monkeypatch.setattr(SpiralMotion, "many", staticmethod(recording))
+    prefix = certify(motion, DRAGON, 400.0, 420.0)
+    monkeypatch.setattr(SpiralMotion, "many", staticmethod(many))
+    assert asked[0] == DRAGON.n_handles  # the initial grid: the whole chain
+    assert min(asked) <= 12 < DRAGON.n_handles  # the last rounds: the front benches
+    assert prefix.pair == (0, 8)
+    whole = certify(lambda times: motion(times), DRAGON, 400.0, 420.0)
+    same_certificate(prefix, whole)

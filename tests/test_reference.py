@@ -514,3 +514,15 @@ def test_bisection_refuses_a_bad_bracket(lo, hi, xtol, match):
 
     with pytest.raises(ValueError, match=match):
         bisect_root(lambda x: x - 1.0, lo, hi, xtol)
+
+
+def test_states_of_the_first_handles_are_the_whole_chains_rows():
+    """spiral_states(handles=m): the first m rows of the whole chain, bit for bit."""
+    whole = spiral_states([PITCH], LINKS, [TIMES], [V], [THETA_START])[0]
+    front = spiral_states([PITCH], LINKS, [TIMES], [V], [THETA_START], handles=10)[0]
+    for full, part in zip(whole, front, strict=True):
+        assert part.shape == (10, TIMES.size)
+        np.testing.assert_array_equal(part, full[:10])
+    for bad in (1, LINKS.size + 2, 2.5):
+        with pytest.raises(ValueError, match="handles must be an integer"):
+            spiral_states([PITCH], LINKS, [TIMES], [V], [THETA_START], handles=bad)

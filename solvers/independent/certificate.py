@@ -94,7 +94,11 @@ R is known at the two ends only. The bound uses
     R_h = (1 + rate_margin) max(R_0, R_1) + rate_margin eta,
 
 with ``rate_margin`` = 0.5 by default and eta = 1e-3 times the largest handle
-speed at the ends (a floor for rates near zero). Conditions, all checked:
+speed at the ends (a floor for rates near zero). "Largest" here and below is over
+the handles and benches the motion was computed for at that time: all of them on
+the initial grid, and in a refinement round the chain from the head to the
+farthest bench of the round's open pairs (see "Search"), which always holds
+both benches of every pair the round evaluates. Conditions, all checked:
 
 * the ends agree: |R_0 - R_1| <= 0.5 max(R_0, R_1) + eta. If R changes on a time
   scale tau (|R'| <= R / tau, |R''| <= R / tau^2), its excess over the larger end
@@ -105,7 +109,7 @@ speed at the ends (a floor for rates near zero). Conditions, all checked:
   quickly when the velocities turn, even while their ends agree: the excess
   grows like the square of the turn. They are used only on intervals over which
   no bench turns by more than ``max_turn`` (1.2 rad, the largest angular
-  velocity of all benches taken as the larger end value inflated by the margin,
+  velocity of the benches taken as the larger end value inflated by the margin,
   so at most 0.8 rad of actual turn). The sum of the two speeds does not depend
   on directions and is used on any interval;
 * every time an interval is split, the rates at its midpoint are compared with
@@ -138,6 +142,14 @@ within ``gap_tol`` of the target wait until the end of the round: if a contact
 has been found by then they need no refinement. The rounds stop when the
 earliest open interval starts within ``time_tol`` of the contact, or when
 nothing is open (no contact).
+
+A round needs the motion only from the head to the farthest bench of its open
+pairs: a motion solved handle by handle from the head (:class:`SpiralMotion`)
+is asked for those handles only, which they are bit for bit in the whole
+chain too. Near a graze the last rounds hold a few pairs of the front benches
+(the contest's are benches 0 and 8, and 0 and 19 for Task 3), so their many
+points cost a tenth of the whole chain each; any other motion gives every
+handle, as it is called as ``motion(times)``.
 
 The motion at a point is computed when a level first needs it, one ``motion``
 call per level, except that once at most ``motion_batch`` of the round's
@@ -202,11 +214,24 @@ __all__ = [
 Motion = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
 """``motion(times) -> (x, y, vx, vy)``, each (n_handles, len(times)), in m and m/s."""
 
+
+@dataclass(frozen=True)
+class _Request:
+    """What a search asks of the motion: the state at ``times`` of the first ``handles``.
+
+    A motion that can compute a prefix of the chain (:class:`SpiralMotion`)
+    gives exactly ``handles`` rows; any other motion gives all of them.
+    """
+
+    times: np.ndarray
+    handles: int
+
+
 _T = TypeVar("_T")
-_Steps = Generator[np.ndarray, tuple, _T]
-"""A search, step by step: it yields the times at which it needs the motion, is sent the
-motion's output there, and returns its result. Whoever runs it calls the motion, so that
-several searches can share one call (:func:`certify_many`)."""
+_Steps = Generator[_Request, tuple, _T]
+"""A search, step by step: it yields what it needs of the motion (:class:`_Request`), is
+sent the motion's output there, and returns its result. Whoever runs it calls the motion,
+so that several searches can share one call (:func:`certify_many`)."""
 
 _VARIATION = 0.5
 """Largest relative change of a rate between the ends of an interval where it is used."""
@@ -378,27 +403,36 @@ class SpiralMotion:
 
     @staticmethod
     def many(
-        motions: Sequence[SpiralMotion], times: Sequence[np.ndarray]
+        motions: Sequence[SpiralMotion],
+        times: Sequence[np.ndarray],
+        handles: Sequence[int | None] | None = None,
     ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
         """``motions[k](times[k])`` for every k, in one pass per set of link lengths.
 
-        The values are those of the calls one by one, bit for bit
-        (:func:`solvers.independent.reference.spiral_states`).
+        With ``handles``, call k gives its first ``handles[k]`` handles only (None:
+        all). The values are those of the calls one by one, bit for bit
+        (:func:`solvers.independent.reference.spiral_states`): a group is solved
+        up to the most handles any of its calls asks for, and each call gets its
+        own first rows of that.
         """
+        wanted = [None] * len(motions) if handles is None else list(handles)
         groups: dict[bytes, list[int]] = {}
         for k, motion in enumerate(motions):
             groups.setdefault(motion.link_lengths.tobytes(), []).append(k)
         states: list = [None] * len(motions)
         for ks in groups.values():
+            links = motions[ks[0]].link_lengths
+            rows = [links.size + 1 if wanted[k] is None else int(wanted[k]) for k in ks]
             solved = reference.spiral_states(
                 [motions[k].pitch for k in ks],
-                motions[ks[0]].link_lengths,
+                links,
                 [times[k] for k in ks],
                 [motions[k].head_speed for k in ks],
                 [motions[k].theta_start for k in ks],
+                handles=max(rows),
             )
-            for k, state in zip(ks, solved, strict=True):
-                states[k] = state
+            for k, state, m in zip(ks, solved, rows, strict=True):
+                states[k] = tuple(a[:m] for a in state)
         return states
 
 
@@ -534,10 +568,9 @@ class _RoundMotion:
     slots one ``motion`` call covers.
     """
 
-    def __init__(self, problem: _Problem, record: _Record, times: np.ndarray) -> None:
-        self.problem, self.record, self.times = problem, record, times
-        shape = (problem.geometry.n_benches + 1, times.size)
-        self.x, self.y, self.vx, self.vy = (np.empty(shape) for _ in range(4))
+    def __init__(self, problem: _Problem, record: _Record, times: np.ndarray, handles: int) -> None:
+        self.problem, self.record, self.times, self.handles = problem, record, times, handles
+        self.x = self.y = self.vx = self.vy = np.empty((0, times.size))
         self.have = np.zeros(times.size, dtype=bool)
 
     def prepare(self, state: _Bisection, slots: np.ndarray, limit: int) -> _Steps[None]:
@@ -558,7 +591,10 @@ class _RoundMotion:
         missing = self._missing(slots[inside & (slots >= 0)])
         if missing.size > limit:
             missing = self._missing(mid)
-        batch = yield from _motion_at(self.problem, self.record, self.times[missing])
+        batch = yield from _motion_at(self.problem, self.record, self.times[missing], self.handles)
+        if self.x.shape[0] != batch.x.shape[0]:  # the first call: as many rows as it gave
+            shape = (batch.x.shape[0], self.times.size)
+            self.x, self.y, self.vx, self.vy = (np.empty(shape) for _ in range(4))
         for name in ("x", "y", "vx", "vy"):
             getattr(self, name)[:, missing] = getattr(batch, name)
         self.have[missing] = True
@@ -579,13 +615,17 @@ class _RoundMotion:
         return _bench_data(self.times[rows], x, y, vx, vy, geometry, needed)
 
 
-def _checked_motion(times: np.ndarray, state, geometry: BenchGeometry) -> _MotionBatch:
-    """Check the motion's output (shapes, finite values, benches of positive length)."""
+def _checked_motion(request: _Request, state, geometry: BenchGeometry) -> _MotionBatch:
+    """Check the motion's output (shapes, finite values, benches of positive length).
+
+    The rows are every handle, or the first ``request.handles`` of them.
+    """
+    times = request.times
     shape = (geometry.n_benches + 1, times.size)
     arrays = []
     for name, a in zip(("x", "y", "vx", "vy"), state, strict=True):
         a = np.asarray(a, dtype=float)
-        if a.shape != shape:
+        if a.shape != shape and a.shape != (request.handles, times.size):
             raise ValueError(f"motion must return {name} of shape {shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"motion returned non-finite values in {name}")
@@ -612,8 +652,9 @@ def _bench_data(times, x, y, vx, vy, geometry: BenchGeometry, needed=None) -> _B
 
     With ``needed`` (flat indices, see :meth:`_Benches.index`) the centres,
     radii and centre velocities are computed only there (elsewhere the arrays
-    hold no values); the axes and angular velocities of all benches are always
-    computed, as the largest angular velocity and handle speed of each time are.
+    hold no values); the axes and angular velocities of all benches given are
+    always computed, as the largest angular velocity and handle speed of each
+    time are. The handles may be the first few of the chain only (a round's).
     """
     dx, dy = x[:-1] - x[1:], y[:-1] - y[1:]
     d = _length(dx, dy)
@@ -674,7 +715,7 @@ class _Ends:
     relative = property(lambda self: self.data[3], doc="relative speed of the centres")
     rigid = property(lambda self: self.data[4], doc="rate of the gap")
     floor = property(lambda self: self.data[5], doc="eta")
-    turn = property(lambda self: self.data[6], doc="largest |omega| over all benches")
+    turn = property(lambda self: self.data[6], doc="largest |omega| over the benches computed")
 
     def take(self, index) -> _Ends:
         return _Ends(self.data[:, index])
@@ -814,11 +855,17 @@ class _RateAlarmError(RuntimeError):
 # --------------------------------------------------------------------------- #
 # lower bounds at one time
 # --------------------------------------------------------------------------- #
-def _motion_at(problem: _Problem, record: _Record, times: np.ndarray) -> _Steps[_MotionBatch]:
-    """The motion at ``times``: asked of whoever runs the search (see :data:`_Steps`)."""
+def _motion_at(
+    problem: _Problem, record: _Record, times: np.ndarray, handles: int | None = None
+) -> _Steps[_MotionBatch]:
+    """The motion at ``times``: asked of whoever runs the search (see :data:`_Steps`).
+
+    ``handles`` (default: all) is how many handles, head first, the caller needs.
+    """
     record.n_calls += 1
-    state = yield times
-    return _checked_motion(times, state, problem.geometry)
+    request = _Request(times, problem.geometry.n_benches + 1 if handles is None else handles)
+    state = yield request
+    return _checked_motion(request, state, problem.geometry)
 
 
 def _evaluate(
@@ -1225,7 +1272,9 @@ def _round(problem: _Problem, record: _Record, items: _Open) -> _Steps[_Open]:
     depth = np.zeros(starts.size, dtype=np.int64)
     np.maximum.at(depth, parent, _depth(settings, items, record.target(settings.gap_tol)))
     table, slots, interior = _round_times(starts, ends, depth, levels)
-    motion = _RoundMotion(problem, record, interior)
+    # the farthest bench of the round's pairs, and its rear handle, are all it needs
+    handles = min(problem.geometry.n_benches, int(problem.second[items.pair].max()) + 1) + 1
+    motion = _RoundMotion(problem, record, interior, handles)
     lo = np.zeros(items.pair.size, dtype=np.int64)
     index = np.stack([items.pair, parent, lo, lo + (1 << levels)])
     state = _Bisection(index, items.a, items.b)
@@ -1328,10 +1377,10 @@ def certify(
     state = None
     while True:
         try:
-            times = steps.send(state)
+            request = steps.send(state)
         except StopIteration as finished:
             return finished.value
-        state = motion(times)
+        state = _motions_at({0: (motion, request)})[0]
 
 
 def certify_many(
@@ -1398,23 +1447,26 @@ def certify_many(
                 if report is not None:
                     report(k, finished.value)
         if wanted:
-            states = _motions_at({k: (motions[k], times) for k, times in wanted.items()})
+            states = _motions_at({k: (motions[k], request) for k, request in wanted.items()})
     return results
 
 
-def _motions_at(requests: dict[int, tuple[Motion, np.ndarray]]) -> dict[int, tuple]:
-    """Each request's ``motion(times)``, the spiral motions together (:meth:`SpiralMotion.many`)."""
+def _motions_at(requests: dict[int, tuple[Motion, _Request]]) -> dict[int, tuple]:
+    """Each request's motion, the spiral motions together (:meth:`SpiralMotion.many`).
+
+    A spiral motion gives the handles asked for; any other motion, called as
+    ``motion(times)``, gives all of them.
+    """
     spirals = [k for k, (motion, _) in requests.items() if isinstance(motion, SpiralMotion)]
-    states = dict(
-        zip(
-            spirals,
-            SpiralMotion.many([requests[k][0] for k in spirals], [requests[k][1] for k in spirals]),
-            strict=True,
-        )
+    solved = SpiralMotion.many(
+        [requests[k][0] for k in spirals],
+        [requests[k][1].times for k in spirals],
+        [requests[k][1].handles for k in spirals],
     )
-    for k, (motion, times) in requests.items():
+    states = dict(zip(spirals, solved, strict=True))
+    for k, (motion, request) in requests.items():
         if k not in states:
-            states[k] = motion(times)
+            states[k] = motion(request.times)
     return states
 
 
@@ -1518,7 +1570,7 @@ def _result(
 def _witness(problem: _Problem, record: _Record, pair, t_lo: float, t_hi: float) -> _Steps[tuple]:
     """Corner and edge features, and exact gaps, of ``pair`` at t_lo and t_hi."""
     record.n_calls += 1
-    x, y, _, _ = yield np.array([t_lo, t_hi])
+    x, y, _, _ = yield _Request(np.array([t_lo, t_hi]), problem.geometry.n_benches + 1)
     corners = bench_corners(np.asarray(x), np.asarray(y), problem.geometry)
     sd = signed_distance(corners[pair[0]], corners[pair[1]])
     k = 0 if sd.distance[0] >= 0 else 1

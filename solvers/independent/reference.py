@@ -425,10 +425,15 @@ def spiral_states(
     times: Sequence[np.ndarray],
     head_speeds: Sequence[float],
     theta_starts: Sequence[float],
+    handles: int | None = None,
 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
     """Positions and velocities of all handles for several calls, in one vectorised pass.
 
-    The arguments are those of :func:`spiral_chains`. For call ``k``, with
+    The arguments are those of :func:`spiral_chains`; ``handles`` (default: all)
+    asks for the first ``handles`` handles only, head first. The chain is solved
+    from the head backwards, so these do not depend on the handles behind them,
+    and they are the first rows of the whole chain's arrays bit for bit, at a
+    fraction of the cost when few are asked for. For call ``k``, with
     ``theta`` its :func:`spiral_chain`, the positions are
     ``spiral_points(pitches[k], theta)`` and the velocities the speeds
     ``rigid_bench_speeds(pitches[k], theta, head_speeds[k])`` times the unit
@@ -450,7 +455,15 @@ def spiral_states(
     ValueError
         As :func:`spiral_chains`.
     """
-    theta, b, v, columns = _solve_calls(pitches, link_lengths, times, head_speeds, theta_starts)
+    links = _check_link_lengths(link_lengths)
+    if handles is not None:
+        if not (isinstance(handles, int | np.integer) and 2 <= handles <= links.size + 1):
+            raise ValueError(
+                f"handles must be an integer in [2, {links.size + 1}] (the chain's handles), "
+                f"got {handles!r}"
+            )
+        links = links[: int(handles) - 1]
+    theta, b, v, columns = _solve_calls(pitches, links, times, head_speeds, theta_starts)
     state = _handle_state(b, v, theta)
     return [tuple(_columns(a, k) for a in state) for k in columns]
 
