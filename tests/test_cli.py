@@ -208,7 +208,9 @@ def test_interrupt_leaves_no_half_written_file(tmp_path, delay):
     time.sleep(delay)
     run.send_signal(signal.SIGINT)
     _, err = run.communicate(timeout=120)
-    assert run.returncode in (0, 130), err  # 0: it finished before the signal
+    # 0: it finished before the signal; -SIGINT: it came after the run's last line, and
+    # Python ends by the signal itself, which a shell reports as 130 too
+    assert run.returncode in (0, 130, -signal.SIGINT), err
     assert "Traceback" not in err
     names = [p.name for p in out.iterdir()] if out.exists() else []
     assert not [n for n in names if n.endswith(".tmp")]

@@ -409,3 +409,16 @@ def test_the_earliest_supported_moment_is_solved_and_checked(pitch, n_benches):
     earliest, _ = scenario.supported_times()
     result = scenario.motion([earliest, earliest / 2])
     assert result.verified and result.checks["position_m"] <= POSITION_TOL
+
+
+def test_the_reference_motions_front_is_the_whole_chains_rows():
+    """The first handles of the turnaround's reference motion, for the certificate's rounds:
+    bit for bit the first rows of the whole chain, on the S-curve and on the in-spiral."""
+    motion = ref.motion(reference_curve(s_curve(PITCH, RADIUS, RATIO)), LINKS, 1.0)
+    times = np.array([-60.0, -5.0, 3.0, 10.0, 30.16])
+    whole = motion(times)
+    for handles in (2, 9, 40):
+        front = motion.front(times, handles)
+        for full, part in zip(whole, front, strict=True):
+            assert part.shape == (handles, times.size)
+            np.testing.assert_array_equal(part, full[:handles])

@@ -144,12 +144,13 @@ earliest open interval starts within ``time_tol`` of the contact, or when
 nothing is open (no contact).
 
 A round needs the motion only from the head to the farthest bench of its open
-pairs: a motion solved handle by handle from the head (:class:`SpiralMotion`)
-is asked for those handles only, which they are bit for bit in the whole
-chain too. Near a graze the last rounds hold a few pairs of the front benches
-(the contest's are benches 0 and 8, and 0 and 19 for Task 3), so their many
-points cost a tenth of the whole chain each; any other motion gives every
-handle, as it is called as ``motion(times)``.
+pairs: a motion solved handle by handle from the head (:class:`SpiralMotion`,
+or one with a ``front`` method, see :data:`Motion`) is asked for those handles
+only, which they are bit for bit in the whole chain too. Near a graze the
+last rounds hold a few pairs of the front benches (the contest's are benches
+0 and 8, and 0 and 19 for Task 3), so their many points cost a tenth of the
+whole chain each; any other motion gives every handle, as it is called as
+``motion(times)``.
 
 The motion at a point is computed when a level first needs it, one ``motion``
 call per level, except that once at most ``motion_batch`` of the round's
@@ -212,7 +213,12 @@ __all__ = [
 ]
 
 Motion = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
-"""``motion(times) -> (x, y, vx, vy)``, each (n_handles, len(times)), in m and m/s."""
+"""``motion(times) -> (x, y, vx, vy)``, each (n_handles, len(times)), in m and m/s.
+
+A motion solved from the head backwards may also have a method ``front(times,
+handles)`` giving the first ``handles`` rows of the same arrays, bit for bit; the
+refinement rounds then ask for those only (:class:`SpiralMotion`, the
+turnaround's reference motion)."""
 
 
 @dataclass(frozen=True)
@@ -1454,8 +1460,9 @@ def certify_many(
 def _motions_at(requests: dict[int, tuple[Motion, _Request]]) -> dict[int, tuple]:
     """Each request's motion, the spiral motions together (:meth:`SpiralMotion.many`).
 
-    A spiral motion gives the handles asked for; any other motion, called as
-    ``motion(times)``, gives all of them.
+    A spiral motion, or any with a ``front`` method (see :data:`Motion`), gives
+    the handles asked for; any other motion, called as ``motion(times)``, gives
+    all of them.
     """
     spirals = [k for k, (motion, _) in requests.items() if isinstance(motion, SpiralMotion)]
     solved = SpiralMotion.many(
@@ -1466,7 +1473,11 @@ def _motions_at(requests: dict[int, tuple[Motion, _Request]]) -> dict[int, tuple
     states = dict(zip(spirals, solved, strict=True))
     for k, (motion, request) in requests.items():
         if k not in states:
-            states[k] = motion(request.times)
+            front = getattr(motion, "front", None)
+            if front is None:
+                states[k] = motion(request.times)
+            else:
+                states[k] = front(request.times, request.handles)
     return states
 
 

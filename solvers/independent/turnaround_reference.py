@@ -531,22 +531,41 @@ def _rigid_bench_rates(
     return rate
 
 
-def motion(curve: SCurve, link_lengths: np.ndarray, head_speed: float):
+def motion(curve: SCurve, link_lengths: np.ndarray, head_speed: float) -> TurnaroundMotion:
     """``motion(times) -> (x, y, vx, vy)`` of all handles, for the exact certificate.
 
     The velocity of a handle is its rate times the unit tangent, against the
     tangent's direction (the tangent points towards the tail). The points and
     tangents are those the chain solver evaluated at the handles.
     """
-    links = np.asarray(link_lengths, float)
+    return TurnaroundMotion(curve, np.asarray(link_lengths, float), float(head_speed))
 
-    def positions_and_velocities(times: np.ndarray):
-        u, sample = _chain_sampled(curve, links, np.asarray(times, float), head_speed)
+
+@dataclass(frozen=True, eq=False)
+class TurnaroundMotion:
+    """The motion of :func:`motion`, a picklable callable value.
+
+    :meth:`front` gives the first handles only: the chain is solved from the
+    head backwards, so they are the first rows of the whole chain's arrays, bit
+    for bit, for a fraction of the work (the certificate's refinement rounds
+    need the benches up to the farthest one of their open pairs only).
+    """
+
+    curve: SCurve
+    link_lengths: np.ndarray
+    head_speed: float
+
+    def __call__(self, times: np.ndarray):
+        return self.front(times, self.link_lengths.size + 1)
+
+    def front(self, times: np.ndarray, handles: int):
+        """``(x, y, vx, vy)`` of the first ``handles`` handles (>= 2), head first."""
+        links = self.link_lengths[: max(int(handles), 2) - 1]
+        t = np.asarray(times, float)
+        u, sample = _chain_sampled(self.curve, links, t, self.head_speed)
         x, y, tx, ty = sample
-        rate = _rigid_bench_rates(curve, u, head_speed, sample)
+        rate = _rigid_bench_rates(self.curve, u, self.head_speed, sample)
         return x, y, -rate * tx, -rate * ty
-
-    return positions_and_velocities
 
 
 def finite_difference_speeds(
