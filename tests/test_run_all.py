@@ -41,6 +41,10 @@ def test_animation_is_a_gif_and_bad_settings_are_refused(tmp_path):
     summary = run(AnimationSettings("q4", frames=3, fps=5), tmp_path)
     assert summary["files"][0] == "q4_turnaround.gif"
     assert (tmp_path / "q4_turnaround.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+    from PIL import Image  # matplotlib's own dependency
+
+    with Image.open(tmp_path / "q4_turnaround.gif") as gif:
+        assert gif.n_frames == 3  # one per frame, each drawn once
     assert summary["from_s"] == -100.0 and summary["to_s"] == 100.0
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
     for bad in (AnimationSettings("q3"), AnimationSettings(frames=1), AnimationSettings(fps=0)):
