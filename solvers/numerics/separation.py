@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 
 from formulation.benches import separation
-from solvers.numerics.ipopt import IpoptProblem, IpoptSettings
+from solvers.numerics.ipopt import IpoptProblem, IpoptSettings, SolveError
 
 ANGLES = np.linspace(0.0, 2 * np.pi, 360, endpoint=False)
 """Directions tried for the start; Ipopt refines the best one."""
@@ -62,10 +62,20 @@ def separating_line(corners_a: np.ndarray, corners_b: np.ndarray) -> tuple[float
     # The margin is not concave in the angle: overlapping rectangles have a local
     # maximum at each edge normal, and two nearly parallel edges put two of them
     # closer than the grid spacing. Refine the best few grid directions.
-    best = []
+    # A start can stall where the maximum is a kink, e.g. a corner exactly on a corner
+    # (hypothesis found one: Ipopt stops at "Solved_To_Acceptable_Level", 4e-9 m off). Such
+    # a start is dropped; another one reaches the maximum, and if none does, the error is
+    # raised.
+    best, failures = [], []
+    p = np.concatenate([a.ravel(), b.ravel()])
     for k in np.argsort(margin)[::-1][:STARTS]:
         x0 = np.array([ANGLES[k], (ahead[k] + behind[k]) / 2, margin[k]])
-        p = np.concatenate([a.ravel(), b.ravel()])
-        angle, offset, delta = _problem().solve(x0, p, lbg=-np.inf, ubg=0.0).x
+        try:
+            angle, offset, delta = _problem().solve(x0, p, lbg=-np.inf, ubg=0.0).x
+        except SolveError as error:
+            failures.append(error)
+            continue
         best.append((float(delta), float(angle), float(offset)))
+    if not best:
+        raise failures[0]
     return max(best)
