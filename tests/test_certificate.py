@@ -508,7 +508,9 @@ def test_any_bench_geometry_is_accepted():
 def test_rounds_ask_a_spiral_for_the_front_of_the_chain_only(monkeypatch):
     """Near the contest's contact the rounds need benches 0..8 (and a few more) only, and a
     spiral motion is asked for that prefix. The certificate is the one of the same motion
-    called for every handle (a plain callable): the prefix rows are the chain's own."""
+    called for every handle (a plain callable): the prefix rows are the chain's own, and on
+    the contest's spiral the per-time scales (the largest turn and speed) are the head's
+    bench's, inside every prefix (checked below)."""
     motion = spiral_motion(PITCH, SPEED, THETA_START, DRAGON)
     asked = []
     many = SpiralMotion.many
@@ -525,3 +527,19 @@ def test_rounds_ask_a_spiral_for_the_front_of_the_chain_only(monkeypatch):
     assert prefix.pair == (0, 8)
     whole = certify(lambda times: motion(times), DRAGON, 400.0, 420.0)
     same_certificate(prefix, whole)
+    x, y, vx, vy = motion(np.linspace(400.0, 420.0, 41))
+    ex, ey = x[:-1] - x[1:], y[:-1] - y[1:]
+    omega = (ex * (vy[:-1] - vy[1:]) - ey * (vx[:-1] - vx[1:])) / (ex * ex + ey * ey)
+    assert np.all(np.argmax(np.abs(omega), axis=0) < 9)
+    assert np.all(np.argmax(np.hypot(vx, vy), axis=0) < 10)
+
+
+def test_a_motion_of_mixed_shapes_is_refused():
+    """x, y, vx, vy must share one shape: the whole chain's, or the prefix asked for."""
+
+    def mixed(times):
+        x, y, vx, vy = spiral_motion(PITCH, SPEED, THETA_START, DRAGON)(times)
+        return x, y, vx[:10], vy
+
+    with pytest.raises(ValueError, match="one shape"):
+        certify(mixed, DRAGON, 0.0, 10.0)

@@ -498,6 +498,9 @@ def test_bisection_finds_the_root_to_the_last_bit():
     assert bisect_root(lambda x: x - 1.0, 1.0, 3.0) == 1.0  # a zero at an end
     coarse = bisect_root(lambda x: x - 0.3, 0.0, 1.0, xtol=1e-3)
     assert abs(coarse - 0.3) <= 1e-3
+    assert bisect_root(lambda x: x - 1e300, -1e308, 1e308) == pytest.approx(1e300, rel=1e-15)
+    with pytest.raises(ValueError, match="NaN at"):  # not taken for a sign
+        bisect_root(lambda x: math.nan if 0.4 < x < 0.6 else x - 0.5, 0.0, 1.0)
 
 
 @pytest.mark.parametrize(

@@ -422,3 +422,6 @@ def test_the_reference_motions_front_is_the_whole_chains_rows():
         for full, part in zip(whole, front, strict=True):
             assert part.shape == (handles, times.size)
             np.testing.assert_array_equal(part, full[:handles])
+    for bad in (1, LINKS.size + 2, 3.0):
+        with pytest.raises(ValueError, match="handles must be an integer"):
+            motion.front(times, bad)

@@ -39,8 +39,8 @@ def bisect_root(f: Callable[[float], float], lo: float, hi: float, xtol: float =
     Raises
     ------
     ValueError
-        If the bracket is not finite and increasing, ``xtol`` is negative, or ``f``
-        has the same sign (or a NaN) at both ends.
+        If the bracket is not finite and increasing, ``xtol`` is negative, ``f``
+        has the same sign (or a NaN) at both ends, or ``f`` is NaN inside.
     """
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise ValueError(f"the bracket must be finite with lo < hi; got [{lo!r}, {hi!r}]")
@@ -56,12 +56,14 @@ def bisect_root(f: Callable[[float], float], lo: float, hi: float, xtol: float =
             f"f must change sign on [{lo!r}, {hi!r}]; got f(lo) = {f_lo!r}, f(hi) = {f_hi!r}"
         )
     while hi - lo > xtol:
-        mid = lo + 0.5 * (hi - lo)
+        mid = 0.5 * lo + 0.5 * hi  # no overflow for ends near the largest floats
         if not lo < mid < hi:  # neighbouring floats
             break
         f_mid = f(mid)
         if f_mid == 0:
             return mid
+        if math.isnan(f_mid):
+            raise ValueError(f"f is NaN at {mid!r}, inside the bracket [{lo!r}, {hi!r}]")
         if (f_mid > 0) == (f_lo > 0):
             lo, f_lo = mid, f_mid
         else:

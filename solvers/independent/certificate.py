@@ -150,7 +150,12 @@ only, which they are bit for bit in the whole chain too. Near a graze the
 last rounds hold a few pairs of the front benches (the contest's are benches
 0 and 8, and 0 and 19 for Task 3), so their many points cost a tenth of the
 whole chain each; any other motion gives every handle, as it is called as
-``motion(times)``.
+``motion(times)``. The per-time scales of "Rates" (eta, the largest turn) are
+then over the benches computed, which hold both benches of every pair the
+round evaluates, so every bound stays valid; a search with the whole chain may
+certify some intervals at another level of the bisection. On the contest's
+spiral the largest turn and speed are the head's at every time, and the
+certificate is the same either way.
 
 The motion at a point is computed when a level first needs it, one ``motion``
 call per level, except that once at most ``motion_batch`` of the round's
@@ -598,9 +603,14 @@ class _RoundMotion:
         if missing.size > limit:
             missing = self._missing(mid)
         batch = yield from _motion_at(self.problem, self.record, self.times[missing], self.handles)
-        if self.x.shape[0] != batch.x.shape[0]:  # the first call: as many rows as it gave
+        if not self.have.any():  # the first call: as many rows as it gave
             shape = (batch.x.shape[0], self.times.size)
             self.x, self.y, self.vx, self.vy = (np.empty(shape) for _ in range(4))
+        elif batch.x.shape[0] != self.x.shape[0]:
+            raise ValueError(
+                f"motion returned {batch.x.shape[0]} handles where it gave {self.x.shape[0]} "
+                "before in the same round"
+            )
         for name in ("x", "y", "vx", "vy"):
             getattr(self, name)[:, missing] = getattr(batch, name)
         self.have[missing] = True
@@ -627,15 +637,18 @@ def _checked_motion(request: _Request, state, geometry: BenchGeometry) -> _Motio
     The rows are every handle, or the first ``request.handles`` of them.
     """
     times = request.times
-    shape = (geometry.n_benches + 1, times.size)
-    arrays = []
-    for name, a in zip(("x", "y", "vx", "vy"), state, strict=True):
-        a = np.asarray(a, dtype=float)
-        if a.shape != shape and a.shape != (request.handles, times.size):
-            raise ValueError(f"motion must return {name} of shape {shape}, got {a.shape}")
+    shapes = {(geometry.n_benches + 1, times.size), (request.handles, times.size)}
+    arrays = [np.asarray(a, dtype=float) for a in state]
+    if len(arrays) != 4:
+        raise ValueError(f"motion must return (x, y, vx, vy), got {len(arrays)} arrays")
+    for name, a in zip(("x", "y", "vx", "vy"), arrays, strict=True):
+        if a.shape not in shapes or a.shape != arrays[0].shape:
+            raise ValueError(
+                f"motion must return x, y, vx, vy of one shape, one of {sorted(shapes)}; "
+                f"got {name} of shape {a.shape} (x: {arrays[0].shape})"
+            )
         if not np.all(np.isfinite(a)):
             raise ValueError(f"motion returned non-finite values in {name}")
-        arrays.append(a)
     x, y = arrays[:2]
     if not np.all((x[:-1] != x[1:]) | (y[:-1] != y[1:])):  # the bench length > 0
         raise ValueError("motion returned a bench whose two handles coincide")
@@ -1278,8 +1291,8 @@ def _round(problem: _Problem, record: _Record, items: _Open) -> _Steps[_Open]:
     depth = np.zeros(starts.size, dtype=np.int64)
     np.maximum.at(depth, parent, _depth(settings, items, record.target(settings.gap_tol)))
     table, slots, interior = _round_times(starts, ends, depth, levels)
-    # the farthest bench of the round's pairs, and its rear handle, are all it needs
-    handles = min(problem.geometry.n_benches, int(problem.second[items.pair].max()) + 1) + 1
+    # handles 0 .. j + 1, j the farthest bench of the round's pairs (bench j is pinned at j, j + 1)
+    handles = int(problem.second[items.pair].max()) + 2
     motion = _RoundMotion(problem, record, interior, handles)
     lo = np.zeros(items.pair.size, dtype=np.int64)
     index = np.stack([items.pair, parent, lo, lo + (1 << levels)])
@@ -1474,7 +1487,7 @@ def _motions_at(requests: dict[int, tuple[Motion, _Request]]) -> dict[int, tuple
     for k, (motion, request) in requests.items():
         if k not in states:
             front = getattr(motion, "front", None)
-            if front is None:
+            if not callable(front):
                 states[k] = motion(request.times)
             else:
                 states[k] = front(request.times, request.handles)

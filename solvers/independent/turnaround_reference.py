@@ -559,8 +559,21 @@ class TurnaroundMotion:
         return self.front(times, self.link_lengths.size + 1)
 
     def front(self, times: np.ndarray, handles: int):
-        """``(x, y, vx, vy)`` of the first ``handles`` handles (>= 2), head first."""
-        links = self.link_lengths[: max(int(handles), 2) - 1]
+        """``(x, y, vx, vy)`` of the first ``handles`` handles, head first.
+
+        Raises
+        ------
+        ValueError
+            If ``handles`` is not an integer in [2, n_handles].
+        """
+        if not (
+            isinstance(handles, int | np.integer) and 2 <= handles <= self.link_lengths.size + 1
+        ):
+            raise ValueError(
+                f"handles must be an integer in [2, {self.link_lengths.size + 1}] (the chain's "
+                f"handles), got {handles!r}"
+            )
+        links = self.link_lengths[: int(handles) - 1]
         t = np.asarray(times, float)
         u, sample = _chain_sampled(self.curve, links, t, self.head_speed)
         x, y, tx, ty = sample

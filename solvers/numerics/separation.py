@@ -64,8 +64,9 @@ def separating_line(corners_a: np.ndarray, corners_b: np.ndarray) -> tuple[float
     # closer than the grid spacing. Refine the best few grid directions.
     # A start can stall where the maximum is a kink, e.g. a corner exactly on a corner
     # (hypothesis found one: Ipopt stops at "Solved_To_Acceptable_Level", 4e-9 m off). Such
-    # a start is dropped; another one reaches the maximum, and if none does, the error is
-    # raised.
+    # a start is dropped and the best of the others kept; if every start fails, the error
+    # is raised. The others need not reach the same maximum: the tests compare the result
+    # with the exact signed distance, which is what this function is for.
     best, failures = [], []
     p = np.concatenate([a.ravel(), b.ravel()])
     for k in np.argsort(margin)[::-1][:STARTS]:
