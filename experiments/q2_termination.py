@@ -142,10 +142,11 @@ def _pairs_figure(found: Termination, motion, dragon: Dragon, latest: float):
     """Exact gap of the contacting bench to its neighbours on the next turn, around the contact."""
     first, partner = found.pair
     times = np.arange(max(0.0, found.time - 16.0), min(latest, found.time + 8.0), 0.01)
-    x, y, _, _ = motion(times)
+    drawn = range(max(first + 2, partner - 2), min(dragon.n_benches, partner + 5))
+    x, y, _, _ = motion.front(times, drawn[-1] + 2)  # the chain up to the last bench drawn
     corners = rectangles.bench_corners(x, y, dragon)
     fig, ax = plt.subplots(figsize=(9, 4.2))
-    for j in range(max(first + 2, partner - 2), min(dragon.n_benches, partner + 5)):
+    for j in drawn:
         gap = rectangles.signed_distance(corners[first], corners[j]).distance
         ax.plot(times, 1000 * gap, lw=1.0, label=f"benches {first} and {j}")
     ax.axhline(0.0, color="black", lw=0.6)

@@ -527,7 +527,10 @@ def test_rounds_ask_a_spiral_for_the_front_of_the_chain_only(monkeypatch):
     assert prefix.pair == (0, 8)
     whole = certify(lambda times: motion(times), DRAGON, 400.0, 420.0)
     same_certificate(prefix, whole)
-    x, y, vx, vy = motion(np.linspace(400.0, 420.0, 41))
+    moments = np.linspace(400.0, 420.0, 41)
+    x, y, vx, vy = motion(moments)
+    for part, full in zip(motion.front(moments, 10), (x, y, vx, vy), strict=True):
+        np.testing.assert_array_equal(part, full[:10])
     ex, ey = x[:-1] - x[1:], y[:-1] - y[1:]
     omega = (ex * (vy[:-1] - vy[1:]) - ey * (vx[:-1] - vx[1:])) / (ex * ex + ey * ey)
     assert np.all(np.argmax(np.abs(omega), axis=0) < 9)

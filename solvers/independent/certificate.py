@@ -412,6 +412,12 @@ class SpiralMotion:
     def __call__(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return SpiralMotion.many([self], [times])[0]
 
+    def front(
+        self, times: np.ndarray, handles: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The first ``handles`` handles only: bit for bit the first rows of ``self(times)``."""
+        return SpiralMotion.many([self], [times], [handles])[0]
+
     @staticmethod
     def many(
         motions: Sequence[SpiralMotion],
