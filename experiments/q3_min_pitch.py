@@ -167,7 +167,7 @@ def _approach_figure(found: MinPitch, scenario: CoilingScenario, search: PitchSe
     theta0 = 2 * math.pi * scenario.start_turn
     motion = spiral_motion(found.pitch, speed, theta0, dragon)
     gaps = smallest_gaps(motion, dragon, times)
-    x, y, _, _ = motion(times)
+    x, y, _, _ = motion.front(times, 2)  # the head's bench: where the head is
     fig, ax = plt.subplots(figsize=(8, 4.2))
     ax.plot(np.hypot(x[0], y[0]), 1000 * gaps, color="tab:blue", lw=1.0)
     ax.axhline(0.0, color="black", lw=0.6)
