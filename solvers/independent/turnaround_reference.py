@@ -89,10 +89,12 @@ from solvers.independent.bisection import bisect_root
 
 __all__ = [
     "SCurve",
+    "TurnaroundMotion",
     "chain",
     "chain_with_rates",
     "construct_s_curve",
     "finite_difference_speeds",
+    "motion",
     "points",
     "rigid_bench_speeds",
     "spiral_angle",
