@@ -123,7 +123,7 @@ class TrajectorySolver:
         self.model = trajectory_nlp(path, dragon, n_times, self.threads)
         self.problem = IpoptProblem(self.model.nlp, settings, "trajectory")
         self.guess = self.guess_function(path, dragon)
-        self._guess_map: tuple[ca.Function, ca.Function] | None = None
+        self._guess_map: ca.Function | None = None
         self._pattern: tuple[np.ndarray, np.ndarray] | None = None
         self.build_seconds = time.perf_counter() - started
 
@@ -239,18 +239,16 @@ class TrajectorySolver:
         )
 
     def _mapped_guess(self) -> ca.Function:
-        """``self.guess`` mapped over the model's time slices, built once per guess function.
+        """``self.guess`` mapped over the model's time slices, built at the first solve.
 
         The guess evaluates to the same numbers as
         :func:`solvers.numerics.initial_guess.chain_guess`, which would build the
-        map again at every solve. Keyed on the function itself, because a
-        subclass may replace ``self.guess`` after construction.
+        map again at every solve. (A subclass chooses its guess with
+        :meth:`guess_function`, before the solver is used.)
         """
-        cached = self._guess_map
-        if cached is None or cached[0] is not self.guess:
-            cached = (self.guess, slice_map(self.guess, self.model.n_times, self.threads))
-            self._guess_map = cached
-        return cached[1]
+        if self._guess_map is None:
+            self._guess_map = slice_map(self.guess, self.model.n_times, self.threads)
+        return self._guess_map
 
     def _parameter_rates(self, u: np.ndarray, times: np.ndarray, q: np.ndarray) -> np.ndarray:
         """du/dt by the implicit-function theorem, shape (n_handles, n_times)."""
