@@ -1493,10 +1493,10 @@ def _motions_at(requests: dict[int, tuple[Motion, _Request]]) -> dict[int, tuple
     for k, (motion, request) in requests.items():
         if k not in states:
             front = getattr(motion, "front", None)
-            if not callable(front):
-                states[k] = motion(request.times)
-            else:
+            if callable(front):
                 states[k] = front(request.times, request.handles)
+            else:
+                states[k] = motion(request.times)
     return states
 
 

@@ -65,6 +65,7 @@ __all__ = [
     "arc_length",
     "chain_behind",
     "finite_difference_speeds",
+    "front_links",
     "rigid_bench_speeds",
     "spiral_chain",
     "spiral_chains",
@@ -89,6 +90,27 @@ def _check_link_lengths(link_lengths: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(d)) or np.any(d <= 0.0):
         raise ValueError("link_lengths must contain only finite values > 0 (range (0, inf))")
     return d
+
+
+def front_links(link_lengths: np.ndarray, handles: int) -> np.ndarray:
+    """The links of the chain's first ``handles`` handles, head first.
+
+    A chain solved from the head backwards gives those handles from these
+    links alone, bit for bit as in the whole chain (:func:`spiral_states`, the
+    turnaround's reference motion).
+
+    Raises
+    ------
+    ValueError
+        If ``handles`` is not an integer in [2, number of handles].
+    """
+    links = np.asarray(link_lengths, dtype=float)
+    most = links.size + 1
+    if not (isinstance(handles, int | np.integer) and 2 <= handles <= most):
+        raise ValueError(
+            f"handles must be an integer in [2, {most}] (the chain's handles), got {handles!r}"
+        )
+    return links[: int(handles) - 1]
 
 
 def _check_times(times: np.ndarray, s_start: float, head_speed: float) -> np.ndarray:
@@ -457,12 +479,7 @@ def spiral_states(
     """
     links = _check_link_lengths(link_lengths)
     if handles is not None:
-        if not (isinstance(handles, int | np.integer) and 2 <= handles <= links.size + 1):
-            raise ValueError(
-                f"handles must be an integer in [2, {links.size + 1}] (the chain's handles), "
-                f"got {handles!r}"
-            )
-        links = links[: int(handles) - 1]
+        links = front_links(links, handles)
     theta, b, v, columns = _solve_calls(pitches, links, times, head_speeds, theta_starts)
     state = _handle_state(b, v, theta)
     return [tuple(_columns(a, k) for a in state) for k in columns]

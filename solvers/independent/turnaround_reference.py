@@ -460,7 +460,8 @@ def _in_spiral_tail(
     theta = spiral.chain_behind(curve.pitch, links, _spiral_angle(b, curve.s_entry + u_front))
     sample = _spiral_sample_at(b, theta, 1.0)  # row 0: the front handle, for the check
     x, y = sample[0], sample[1]
-    missed = np.abs(np.hypot(np.diff(x, axis=0), np.diff(y, axis=0)) - links[:, None])
+    dx, dy = np.diff(x, axis=0), np.diff(y, axis=0)
+    missed = np.abs(np.sqrt(dx * dx + dy * dy) - links[:, None])
     if not (missed <= _ROOT_TOL).all():  # the same acceptance as a traced handle's
         raise RuntimeError(f"the in-spiral chain misses a link by {missed.max():.3e} m")
     u = spiral.arc_length_b(b, theta[1:]) - curve.s_entry
@@ -568,14 +569,7 @@ class TurnaroundMotion:
         ValueError
             If ``handles`` is not an integer in [2, n_handles].
         """
-        if not (
-            isinstance(handles, int | np.integer) and 2 <= handles <= self.link_lengths.size + 1
-        ):
-            raise ValueError(
-                f"handles must be an integer in [2, {self.link_lengths.size + 1}] (the chain's "
-                f"handles), got {handles!r}"
-            )
-        links = self.link_lengths[: int(handles) - 1]
+        links = spiral.front_links(self.link_lengths, handles)
         t = np.asarray(times, float)
         u, sample = _chain_sampled(self.curve, links, t, self.head_speed)
         x, y, tx, ty = sample
