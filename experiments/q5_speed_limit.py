@@ -174,6 +174,7 @@ def search_section(result: SpeedLimit) -> dict:
         "fine_step_s": FINE_STEP,
         "fine_samples": int(fine.size),
         "candidate_spans_s": [list(b) for b in peak.fine_bracket],
+        "nlp_handles": int(peak.state.u.size),
         "joint_crossings": [c.as_dict() for c in peak.crossings],
         "candidates": [c.as_dict() for c in peak.candidates],
         "elsewhere": next_hill(result.independent),

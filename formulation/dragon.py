@@ -7,7 +7,7 @@ is another ``Dragon`` value, not another piece of code.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -119,3 +119,15 @@ class Dragon:
 
 CONTEST_DRAGON = Dragon()
 """The contest's dragon: 223 benches, head 3.41 m, body and tail 2.20 m, 0.30 m wide."""
+
+
+def prefix_dragon(dragon: Dragon, n_benches: int) -> Dragon:
+    """The first ``n_benches`` benches of ``dragon`` (same links, bench shapes).
+
+    The chain is solved from the head backwards, so whatever depends on the
+    first handles only (a handle's speed, a pair of front benches) can be
+    computed on this shorter dragon.
+    """
+    if n_benches >= dragon.n_benches:
+        return dragon
+    return replace(dragon, n_benches=n_benches, tail_length=dragon.body_length)

@@ -40,7 +40,7 @@ so that the arc's largest distance from the centre is at one of its ends.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -48,7 +48,7 @@ import numpy as np
 from formulation.benches import bench_corners, separation
 from formulation.biarc import biarc_constants, sweep
 from formulation.chain import chain_function
-from formulation.dragon import Dragon
+from formulation.dragon import Dragon, prefix_dragon
 from formulation.turnaround import MIN_ENTRY_THETA, TurnaroundPath
 
 DESIGN_NAMES = ("entry_theta", "exit_theta", "ratio")
@@ -76,13 +76,6 @@ def joint_parameter(q: ca.SX, joint: str) -> ca.SX:
     if joint == "tangent point":
         return q[4] * q[6]
     return -design_length(q)
-
-
-def prefix_dragon(dragon: Dragon, n_benches: int) -> Dragon:
-    """The first ``n_benches`` benches of ``dragon`` (same links, bench shapes)."""
-    if n_benches >= dragon.n_benches:
-        return dragon
-    return replace(dragon, n_benches=n_benches, tail_length=dragon.body_length)
 
 
 @dataclass(frozen=True)

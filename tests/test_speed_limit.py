@@ -25,7 +25,7 @@ from scipy.optimize import minimize_scalar
 import formulation.speed_peak
 import solvers.tasks.speed_limit as speed_limit_package
 from experiments.q5_speed_limit import run
-from formulation.dragon import Dragon
+from formulation.dragon import Dragon, prefix_dragon
 from formulation.speed_peak import speed_peak_nlps
 from formulation.turnaround import TurnaroundPath, s_curve
 from solvers.independent import turnaround_reference as ref
@@ -35,11 +35,13 @@ from solvers.independent.speed_peak import (
     next_hill,
     sampled_peak,
 )
-from solvers.numerics.speed_window import check_handles, possible_intervals
+from solvers.numerics.speed_window import TIE_TOL, check_handles, possible_intervals
 from solvers.scenario import SpeedLimitSettings, TurnaroundScenario
 from solvers.tasks.speed_limit import (
+    PeakState,
     check_window,
     independent_peak,
+    peak_problems,
     sample_grid,
     speed_limit,
     speed_limit_within,
@@ -153,6 +155,34 @@ def test_bench_factors_multiply_to_the_ratios(contest):
         if row["front_handle_piece"] == row["rear_handle_piece"] in ("first arc", "second arc"):
             assert abs(row["factor"] - 1) <= 1e-9
             assert row["front_angle_deg"] == pytest.approx(row["rear_angle_deg"], abs=1e-6)
+
+
+@pytest.mark.slow
+def test_the_nlps_front_holds_every_handle_that_can_share_the_peak(contest):
+    """The peak NLPs hold the front of the chain: behind it, the numpy chain stays below the
+    tie over the whole candidate span, and the whole dragon's NLP gives the same peak."""
+    summary, _ = contest
+    n = summary["search"]["nlp_handles"]
+    answer = summary["answer"]
+    tied = [h["index"] for h in answer["handles_at_the_limit"]]
+    assert max(tied) + 1 < n <= 20  # a dozen handles of 224, the last tied bench's rear included
+    geometry = s_curve(1.7, 4.5, 2.0)
+    (lo, hi), rho = summary["search"]["candidate_spans_s"][0], answer["peak_speed_ratio"]
+    _, _, _, rates = ref.chain_with_rates(
+        reference_curve(geometry), LINKS, np.linspace(lo, hi, 1401), 1.0
+    )
+    assert np.abs(rates[n:]).max() < rho * (1 - TIE_TOL)
+    t = answer["time_at_1_m_per_s_s"]
+    motion = turnaround_trajectory(np.array([t]))
+    seed = PeakState(t, motion.u[:, 0], motion.du_dt[:, 0])
+    whole, front = peak_problems(DRAGON), peak_problems(prefix_dragon(DRAGON, n - 1))
+    q = whole.nlps.layout.pack(geometry.path_params(), 1.0, 0.0)
+    by_whole = whole.maximise_ratio(tied[0], seed, (lo, hi), q)
+    by_front = front.maximise_ratio(tied[0], seed, (lo, hi), q)
+    assert by_front.u.size == n and by_whole.u.size == DRAGON.n_handles
+    assert abs(by_front.ratio(tied[0]) - by_whole.ratio(tied[0])) <= 1e-12
+    assert abs(by_front.time - by_whole.time) <= 1e-9
+    assert np.max(np.abs(by_front.u - by_whole.u[:n])) <= 1e-9
 
 
 @pytest.mark.slow

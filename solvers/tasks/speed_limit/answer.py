@@ -125,7 +125,7 @@ def answer(
     started = time.perf_counter()
     position, ratio_gap, difference = state_disagreement(
         reference_curve(geometry),
-        dragon.link_lengths,
+        dragon.link_lengths[: peak.state.u.size - 1],  # the NLPs' front of the chain
         peak.time,
         peak.state.u,
         peak.state.w,

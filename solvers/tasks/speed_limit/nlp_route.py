@@ -13,7 +13,12 @@
 3. **Smooth pieces.** Between crossings rho_k is smooth; on each piece the
    maximisation NLP maximises it over the head's position, t bounded to the
    piece. Both NLPs are built in ``formulation.speed_peak``; here they get
-   their Ipopt set-up (:class:`PeakProblems`).
+   their Ipopt set-up (:class:`PeakProblems`). They hold the **front of the
+   chain** only: rho_k and its kinks depend on handles 0..k alone (the chain
+   and its rates are solved from the head backwards), so the NLPs are built
+   for the handles from the head to one behind the last handle that the fine
+   scan leaves in the race (:func:`front_handles`). On the contest that is a
+   dozen handles instead of 224, and building them takes a twentieth of the time.
 4. The best piece maximum or kink value is rho*: a **smooth maximum** if it is
    inside a piece, a **kink** if it is at a crossing, or a **window end**.
 """
@@ -27,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from formulation.dragon import CONTEST_DRAGON, Dragon
+from formulation.dragon import CONTEST_DRAGON, Dragon, prefix_dragon
 from formulation.speed_peak import SpeedPeakNLPs, speed_peak_nlps
 from formulation.turnaround import TurnaroundGeometry, TurnaroundPath, s_curve
 from solvers.numerics.ipopt import IpoptProblem, IpoptSettings, SolveError
@@ -110,12 +115,17 @@ class PeakProblems:
         u, w, t = self.nlps.unpack(x)
         return PeakState(t, u, w, iterations)
 
+    def _pack(self, seed: PeakState, t: float) -> np.ndarray:
+        """x0 from a seed of the whole chain (a scan's column) or of the NLPs' own front."""
+        n = self.nlps.n_handles
+        return self.nlps.pack(seed.u[:n], seed.w[:n], t)
+
     def maximise_ratio(
         self, k: int, seed: PeakState, piece: tuple[float, float], q: np.ndarray
     ) -> PeakState:
         """The largest rho_k with t in ``piece`` (s), from ``seed``."""
         lbx, ubx = self.nlps.time_bounds(piece)
-        x0 = self.nlps.pack(seed.u, seed.w, min(max(seed.time, piece[0]), piece[1]))
+        x0 = self._pack(seed, min(max(seed.time, piece[0]), piece[1]))
         solution = self.maximise.solve(x0, self.nlps.maximise_parameters(q, k), lbx=lbx, ubx=ubx)
         state = self._state(solution.x, solution.iterations)
         if not state.w[k] < 0:
@@ -130,13 +140,16 @@ class PeakProblems:
     def solve_crossing(self, crossing: Crossing, seed: PeakState, q: np.ndarray) -> PeakState:
         """The moment handle ``crossing.handle`` is on its joint, from ``seed``."""
         p = self.nlps.crossing_parameters(q, crossing.handle, crossing.joint_u)
-        solution = self.crossing.solve(self.nlps.pack(seed.u, seed.w, seed.time), p)
+        solution = self.crossing.solve(self._pack(seed, seed.time), p)
         return self._state(solution.x, solution.iterations)
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=8)
 def peak_problems(dragon: Dragon = CONTEST_DRAGON) -> PeakProblems:
-    """Set up Ipopt for both NLPs (the geometry comes with each solve)."""
+    """Set up Ipopt for both NLPs of ``dragon`` (the geometry comes with each solve).
+
+    :func:`speed_peak` passes the front of its dragon (:func:`front_handles`).
+    """
     nlps = speed_peak_nlps(TurnaroundPath(s_curve(1.7, 4.5, 2.0)), dragon)  # constants: params
     return PeakProblems(
         maximise=IpoptProblem(nlps.maximise, MAXIMISE_SETTINGS, "speed_peak"),
@@ -270,6 +283,23 @@ def _candidate_spans(
             for a, b in possible_intervals(times, fine.speed[k, i : j + 1], best):
                 spans.append((int(k), (i + a, i + b)))
     return spans
+
+
+def front_handles(
+    fine: Trajectory, step: float, handles: np.ndarray, best: float, dragon: Dragon
+) -> Dragon:
+    """The front of ``dragon`` that the peak NLPs need: up to one handle behind the last
+    handle of ``handles`` that may reach ``best`` (less the tie tolerance) on the fine grid.
+
+    Every handle behind it stays below ``best`` (1 - ``TIE_TOL``) over the fine
+    bracket (the Lipschitz bound of :func:`_candidate_spans`), so it can
+    neither be the peak nor share it; the extra handle is the rear handle of
+    the last bench whose factor :func:`~solvers.tasks.speed_limit.answer.bench_factors`
+    reports.
+    """
+    spans = _candidate_spans(fine, step, handles, best * (1 - TIE_TOL))
+    last = max((k for k, _ in spans), default=int(handles.max()))
+    return prefix_dragon(dragon, max(last + 1, 1))
 
 
 def _crossings(
@@ -472,7 +502,9 @@ def speed_peak(
     clock["fine scan"] = time.perf_counter() - started
 
     started = time.perf_counter()
-    problems = peak_problems(dragon)
+    best = float(fine.speed[chosen].max())
+    front = front_handles(fine, fine_step, chosen, best, dragon)
+    problems = peak_problems(front)
     clock["build NLPs"] = time.perf_counter() - started
 
     started = time.perf_counter()
@@ -484,8 +516,9 @@ def speed_peak(
         for candidate in _handle_candidates(crossings, geometry, k, span, window)
     ]
     winner = _winner(candidates, scan_step)
-    ratios = np.abs(winner.state.w[chosen])
-    tied = tuple(int(k) for k in chosen[ratios >= winner.ratio * (1 - TIE_TOL)])
+    held = chosen[chosen < front.n_handles]  # the others stay below the tie (front_handles)
+    ratios = np.abs(winner.state.w[held])
+    tied = tuple(int(k) for k in held[ratios >= winner.ratio * (1 - TIE_TOL)])
     between = _smooth_between(crossings, geometry, tied[0], winner.state.time)
     clock["NLPs"] = time.perf_counter() - started
     return SpeedPeak(
