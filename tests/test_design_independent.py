@@ -537,9 +537,16 @@ def test_perturbation_refuses_an_inadmissible_design():
 # --- contest scale -----------------------------------------------------------------------
 
 
+@pytest.fixture(scope="module")
+def contest_curve_certified():
+    """The contest curve checked for the contest dragon, with the certificate: one run for the
+    tests of its peak and of its certificate (the certificate only adds a field)."""
+    return dc.check_design(PITCH, RADIUS, TOP, TOP, 2.0, CONTEST_DRAGON, certify_contacts=True)
+
+
 @pytest.mark.slow
-def test_contest_curve_peak_over_the_whole_passage():
-    check = dc.check_design(PITCH, RADIUS, TOP, TOP, 2.0, CONTEST_DRAGON)
+def test_contest_curve_peak_over_the_whole_passage(contest_curve_certified):
+    check = contest_curve_certified
     curve = ref.construct_s_curve(PITCH, RADIUS, 2.0)
     links = CONTEST_DRAGON.link_lengths
     assert check.admissible and check.window[1] >= curve.length + links.sum()
@@ -568,8 +575,8 @@ def test_contest_grid(problem):
 
 
 @pytest.mark.slow
-def test_certificate_agrees_with_the_sampled_gap():
-    check = dc.check_design(PITCH, RADIUS, TOP, TOP, 2.0, CONTEST_DRAGON, certify_contacts=True)
+def test_certificate_agrees_with_the_sampled_gap(contest_curve_certified):
+    check = contest_curve_certified
     certificate = check.certificate
     assert not certificate["contact"] and 0 < certificate["min_gap_bound"] <= check.min_gap
     assert check.min_gap - certificate["min_gap_bound"] < 0.01
