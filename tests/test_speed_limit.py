@@ -165,13 +165,15 @@ def test_the_nlps_front_holds_every_handle_that_can_share_the_peak(contest):
     n = summary["search"]["nlp_handles"]
     answer = summary["answer"]
     tied = [h["index"] for h in answer["handles_at_the_limit"]]
-    assert max(tied) + 1 < n <= 20  # a dozen handles of 224, the last tied bench's rear included
+    assert max(tied) + 1 < n < DRAGON.n_handles / 10  # the last tied bench's rear handle held
     geometry = s_curve(1.7, 4.5, 2.0)
-    (lo, hi), rho = summary["search"]["candidate_spans_s"][0], answer["peak_speed_ratio"]
-    _, _, _, rates = ref.chain_with_rates(
-        reference_curve(geometry), LINKS, np.linspace(lo, hi, 1401), 1.0
-    )
-    assert np.abs(rates[n:]).max() < rho * (1 - TIE_TOL)
+    rho = answer["peak_speed_ratio"]
+    for lo, hi in summary["search"]["candidate_spans_s"]:
+        _, _, _, rates = ref.chain_with_rates(
+            reference_curve(geometry), LINKS, np.linspace(lo, hi, 1401), 1.0
+        )
+        assert np.abs(rates[n:]).max() < rho * (1 - TIE_TOL)
+    (lo, hi) = summary["search"]["candidate_spans_s"][0]
     t = answer["time_at_1_m_per_s_s"]
     motion = turnaround_trajectory(np.array([t]))
     seed = PeakState(t, motion.u[:, 0], motion.du_dt[:, 0])
@@ -321,6 +323,19 @@ def test_a_short_dragon_matches_a_dense_independent_search():
     assert abs(moment - result.peak.time) <= 1e-5
     same, reused = speed_limit_within(result, (-100.0, 100.0))
     assert reused and same is result
+
+
+@pytest.mark.parametrize(
+    ("dragon", "window", "handles"),
+    [(Dragon(n_benches=3), (-10.0, 0.0), None), (Dragon(n_benches=10), (13.0, 16.0), [0])],
+)
+def test_a_peak_of_the_head_alone_is_its_own_ratio(dragon, window, handles):
+    """Only the head in the race (before the entry every handle behind it is slower, or only
+    the head counts): rho* = 1 exactly, the head's own ratio, on a front of two benches."""
+    peak = speed_peak(s_curve(1.7, 4.5, 2.0), window, dragon, handles=handles)
+    assert peak.tied_handles == (0,) and peak.handle == 0
+    assert peak.ratio == pytest.approx(1.0, abs=1e-12)
+    assert peak.state.u.size == 3  # handles 0..2: the smallest dragon, two benches
 
 
 @pytest.mark.slow

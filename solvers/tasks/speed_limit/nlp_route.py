@@ -17,8 +17,8 @@
    chain** only: rho_k and its kinks depend on handles 0..k alone (the chain
    and its rates are solved from the head backwards), so the NLPs are built
    for the handles from the head to one behind the last handle that the fine
-   scan leaves in the race (:func:`front_handles`). On the contest that is a
-   dozen handles instead of 224, and building them takes a twentieth of the time.
+   scan leaves in the race (:func:`front_handles`). On the contest that is 9
+   handles instead of 224, and building them takes about a tenth of the time.
 4. The best piece maximum or kink value is rho*: a **smooth maximum** if it is
    inside a piece, a **kink** if it is at a crossing, or a **window end**.
 """
@@ -208,7 +208,8 @@ class SpeedPeak:
         The nearest kinks of the leading handle's ratio before and after the
         peak in the window (None: none): the smooth stretch the peak lies on.
     state
-        u and w of all handles at the peak.
+        u and w at the peak of the handles the NLPs hold (the front of the chain,
+        :func:`front_handles`); so are the candidates' states.
     candidates
         Every evaluated candidate, for the record.
     scan, fine
@@ -299,7 +300,7 @@ def front_handles(
     """
     spans = _candidate_spans(fine, step, handles, best * (1 - TIE_TOL))
     last = max((k for k, _ in spans), default=int(handles.max()))
-    return prefix_dragon(dragon, max(last + 1, 1))
+    return prefix_dragon(dragon, max(last + 1, 2))  # a dragon has two benches at least
 
 
 def _crossings(
@@ -519,6 +520,12 @@ def speed_peak(
     held = chosen[chosen < front.n_handles]  # the others stay below the tie (front_handles)
     ratios = np.abs(winner.state.w[held])
     tied = tuple(int(k) for k in held[ratios >= winner.ratio * (1 - TIE_TOL)])
+    if front is not dragon and tied[-1] >= front.n_handles - 1:
+        raise RuntimeError(
+            f"speed peak: handle {tied[-1]}, the last the NLPs hold, shares the peak, so the "
+            f"fine scan's bound left out a handle that may share it too; try a smaller "
+            f"fine_step than {fine_step} s"
+        )
     between = _smooth_between(crossings, geometry, tied[0], winner.state.time)
     clock["NLPs"] = time.perf_counter() - started
     return SpeedPeak(
