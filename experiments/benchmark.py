@@ -3,6 +3,12 @@
 Medians of several runs, because this machine is shared and noisy; targets are
 printed beside the medians, and ratios compare with a plain-numpy yardstick.
 Timed tests are avoided on purpose: the targets live here.
+
+``--against REV`` measures a change: every case that runs as a command (the end-to-end
+runs and the test tiers) runs alternately in this checkout and in a temporary git
+worktree of revision ``REV``, with the same Python, and the ratio of the medians is
+printed. A shared machine's speed drifts from minute to minute, often by more than
+a change gains; runs taken in turns share the drift.
 """
 
 from __future__ import annotations
@@ -14,7 +20,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -67,22 +74,34 @@ def _task4_nlp() -> float:
     return clock.seconds["build"] + sum(clock.seconds[k] for k in ("guess", "solve", "speeds"))
 
 
-def _command(*args: str) -> Callable[[], None]:
-    def run() -> None:
-        with tempfile.TemporaryDirectory() as out:
-            subprocess.run([sys.executable, "-m", *args, out], check=True, capture_output=True)
+ROOT = Path(__file__).resolve().parent.parent
+"""The checkout this benchmark belongs to."""
 
+
+def _command(*args: str) -> Callable[..., None]:
+    """``python -m ARGS OUT`` with a fresh output directory, run from ``root``.
+
+    ``python -m`` puts the working directory first on the import path, so the
+    code measured is that of ``root`` (this checkout, or another revision's worktree).
+    """
+
+    def run(root: Path = ROOT) -> None:
+        with tempfile.TemporaryDirectory() as out:
+            command = [sys.executable, "-m", *args, out]
+            subprocess.run(command, check=True, capture_output=True, cwd=root)
+
+    run.command = True
     return run
 
 
-def _pytest(*args: str) -> Callable[[], None]:
+def _pytest(*args: str) -> Callable[..., None]:
     """The test suite (or a tier of it) as a developer runs it, from the project's root."""
 
-    def run() -> None:
-        root = Path(__file__).resolve().parent.parent
+    def run(root: Path = ROOT) -> None:
         command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args]
         subprocess.run(command, check=True, capture_output=True, cwd=root)
 
+    run.command = True
     return run
 
 
@@ -166,14 +185,79 @@ RATIOS = [
 ]
 
 
+@contextmanager
+def _worktree(revision: str) -> Iterator[Path]:
+    """A temporary git worktree of ``revision`` (detached), removed afterwards."""
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--verify", f"{revision}^{{commit}}"],
+            check=True, capture_output=True, text=True, cwd=ROOT,
+        ).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError) as error:
+        raise ValueError(f"against: {revision!r} is not a revision of {ROOT}") from error
+    with tempfile.TemporaryDirectory() as parent:
+        tree = Path(parent) / "against"
+        git = ["git", "worktree"]
+        subprocess.run([*git, "add", "--detach", str(tree), commit], check=True,
+                       capture_output=True, cwd=ROOT)  # fmt: skip
+        try:
+            yield tree
+        finally:
+            subprocess.run([*git, "remove", "--force", str(tree)], capture_output=True, cwd=ROOT)
+
+
+def compare(
+    run: Callable[..., object], other: Path, repeat: int
+) -> tuple[list[float], list[float]]:
+    """Wall times of ``run`` here and in ``other``, taken in turns (``repeat`` each)."""
+    here, there = [], []
+    for k in range(2 * repeat):
+        started = time.perf_counter()
+        run(other if k % 2 else ROOT)
+        (there if k % 2 else here).append(time.perf_counter() - started)
+    return here, there
+
+
+def _against(cases: list, revision: str, repeat: int) -> dict:
+    """``--against``: every command case here and at ``revision``, in turns, and the ratio."""
+    results = {}
+    print(f"{'case':60s} {'here':>9s} {revision[:9]:>9s} {'ratio':>6s}   runs")
+    with _worktree(revision) as other:
+        for name, run, _, weight in cases:
+            if not getattr(run, "command", False):
+                print(f"{name:60s} (runs in this process: not compared)")
+                continue
+            runs = max(1, round(repeat * weight))
+            here, there = compare(run, other, runs)
+            ratio = statistics.median(here) / statistics.median(there)
+            results[name] = {"here_s": here, "against_s": there, "ratio": ratio}
+            print(
+                f"{name:60s} {statistics.median(here):8.3f}s {statistics.median(there):8.3f}s "
+                f"{ratio:6.2f}   {runs}"
+            )
+    return {"against": revision, "cases": results}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m experiments.benchmark", description=__doc__)
     parser.add_argument("--repeat", type=int, default=5, help="runs per case (default 5)")
     parser.add_argument("--json", type=Path, help="also write the medians to this JSON file")
     parser.add_argument("--only", default="", help="run only the cases whose name contains this")
+    parser.add_argument(
+        "--against", metavar="REV", help="compare with git revision REV, runs taken in turns"
+    )
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error("--repeat must be >= 1")
+    if args.against:
+        chosen = [case for case in CASES if args.only in case[0]]
+        try:
+            results = _against(chosen, args.against, args.repeat)
+        except ValueError as error:
+            parser.error(str(error))
+        if args.json:
+            atomic_write_json(args.json, results)
+        return 0
     results = {}
     print(f"{'case':60s} {'median':>9s} {'target':>8s}   runs")
     for name, run, target, weight in CASES:

@@ -30,6 +30,28 @@ def test_benchmark_takes_medians_and_every_case_has_a_known_target():
     assert benchmark.main(["--only", "no case has this name", "--repeat", "1"]) == 0
 
 
+def test_the_benchmark_compares_with_another_revision_in_turns(capsys):
+    """``--against REV``: runs alternate between this checkout and a worktree of REV."""
+    import subprocess
+
+    seen = []
+    here, there = benchmark.compare(lambda root: seen.append(root), Path("/elsewhere"), 2)
+    assert seen == [benchmark.ROOT, Path("/elsewhere")] * 2 and len(here) == len(there) == 2
+    with benchmark._worktree("HEAD") as tree:
+        assert (tree / "experiments" / "benchmark.py").is_file()
+        listed = subprocess.run(["git", "worktree", "list"], capture_output=True, text=True)
+        assert str(tree) in listed.stdout
+    assert not tree.exists()
+    listed = subprocess.run(["git", "worktree", "list"], capture_output=True, text=True)
+    assert str(tree) not in listed.stdout
+    with pytest.raises(SystemExit) as exit_:
+        benchmark.main(["--against", "no-such-revision", "--only", "plain"])
+    assert exit_.value.code == 2
+    assert "against: 'no-such-revision' is not a revision" in capsys.readouterr().err
+    in_process = [name for name, run, *_ in benchmark.CASES if not getattr(run, "command", 0)]
+    assert "task1: build NLP + solve + speeds (224 x 301)" in in_process  # not compared
+
+
 def test_the_yardstick_writes_the_independent_solution(tmp_path):
     """The plain script fills result1.xlsx with the reference solver's numbers, by hand."""
     plain_q1.main(tmp_path, seconds=5)  # the benchmark fills all 301 seconds
