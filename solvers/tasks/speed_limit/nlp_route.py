@@ -292,9 +292,10 @@ def front_handles(
     """The front of ``dragon`` that the peak NLPs need: up to one handle behind the last
     handle of ``handles`` that may reach ``best`` (less the tie tolerance) on the fine grid.
 
-    Every handle behind it stays below ``best`` (1 - ``TIE_TOL``) over the fine
-    bracket (the Lipschitz bound of :func:`_candidate_spans`), so it can
-    neither be the peak nor share it; the extra handle is the rear handle of
+    By the Lipschitz bound of :func:`_candidate_spans` (an estimate, as for the
+    bracket), every handle behind it stays below ``best`` (1 - ``TIE_TOL``) over
+    the fine bracket, so it can neither be the peak nor share it (:func:`speed_peak`
+    stops if the last handle held shares it); the extra handle is the rear handle of
     the last bench whose factor :func:`~solvers.tasks.speed_limit.answer.bench_factors`
     reports.
     """
@@ -499,11 +500,11 @@ def speed_peak(
 
     started = time.perf_counter()
     fine = _motion(_fine_times(scan, runs, fine_step), geometry, dragon)
-    spans = _candidate_spans(fine, fine_step, chosen, float(fine.speed[chosen].max()))
+    best = float(fine.speed[chosen].max())
+    spans = _candidate_spans(fine, fine_step, chosen, best)
     clock["fine scan"] = time.perf_counter() - started
 
     started = time.perf_counter()
-    best = float(fine.speed[chosen].max())
     front = front_handles(fine, fine_step, chosen, best, dragon)
     problems = peak_problems(front)
     clock["build NLPs"] = time.perf_counter() - started
@@ -520,7 +521,7 @@ def speed_peak(
     held = chosen[chosen < front.n_handles]  # the others stay below the tie (front_handles)
     ratios = np.abs(winner.state.w[held])
     tied = tuple(int(k) for k in held[ratios >= winner.ratio * (1 - TIE_TOL)])
-    if front is not dragon and tied[-1] >= front.n_handles - 1:
+    if front.n_handles < dragon.n_handles and tied[-1] >= front.n_handles - 1:
         raise RuntimeError(
             f"speed peak: handle {tied[-1]}, the last the NLPs hold, shares the peak, so the "
             f"fine scan's bound left out a handle that may share it too; try a smaller "
