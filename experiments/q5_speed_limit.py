@@ -27,6 +27,7 @@ from solvers.scenario import SpeedLimitSettings, TurnaroundScenario
 from solvers.tasks.speed_limit import (
     CONTEST_WINDOW,
     FINE_STEP,
+    MIDDLE_STEP,
     SCAN_STEP,
     SpeedLimit,
     bench_factors,
@@ -35,6 +36,7 @@ from solvers.tasks.speed_limit import (
     next_hill,
     peak_location,
     peak_shape,
+    ratios_near_peak,
     sampled_answers,
     speed_limit,
     speed_limit_within,
@@ -167,10 +169,14 @@ def search_section(result: SpeedLimit) -> dict:
     """How the NLP route found the peak: grids, brackets, crossings, candidates."""
     peak = result.peak
     scan, fine = peak.scan.times, peak.fine.times
+    middle = peak.middle
     return {
         "scan": {"from_s": float(scan[0]), "to_s": float(scan[-1]), "samples": int(scan.size)},
         "scan_step_s": SCAN_STEP,
         "bracket_s": [list(b) for b in peak.bracket],
+        "middle_step_s": None if middle is None else MIDDLE_STEP,
+        "middle_samples": 0 if middle is None else int(middle.times.size),
+        "middle_bracket_s": [list(b) for b in peak.middle_bracket],
         "fine_step_s": FINE_STEP,
         "fine_samples": int(fine.size),
         "candidate_spans_s": [list(b) for b in peak.fine_bracket],
@@ -207,19 +213,15 @@ def _overview(ax: plt.Axes, result: SpeedLimit) -> None:
     ax.legend(loc="upper right", fontsize=7)
 
 
-def _zoom_curves(ax: plt.Axes, result: SpeedLimit, inside: np.ndarray) -> None:
+def _zoom_curves(ax: plt.Axes, result: SpeedLimit) -> None:
     """One line per handle 1 .. ZOOM_HANDLES - 1; the handles that share the peak as one."""
-    fine, tied = result.peak.fine, result.peak.tied_handles
-    for k in range(1, ZOOM_HANDLES):
+    tied = result.peak.tied_handles
+    times, ratios = ratios_near_peak(result, ZOOM_HALF_WIDTH, ZOOM_HANDLES)
+    for k in range(1, ratios.shape[0]):
         if k in tied[1:]:
             continue
         label = f"handles {tied[0]}-{tied[-1]}" if k == tied[0] and len(tied) > 1 else None
-        ax.plot(
-            fine.times[inside],
-            fine.speed[k, inside],
-            lw=2.0 if k == tied[0] else 1.0,
-            label=label or f"handle {k}",
-        )
+        ax.plot(times, ratios[k], lw=2.0 if k == tied[0] else 1.0, label=label or f"handle {k}")
 
 
 def _zoom_samples(ax: plt.Axes, result: SpeedLimit) -> None:
@@ -234,8 +236,7 @@ def _zoom_samples(ax: plt.Axes, result: SpeedLimit) -> None:
 
 def _zoom(ax: plt.Axes, result: SpeedLimit) -> None:
     peak = result.peak
-    inside = np.abs(peak.fine.times - peak.time) <= ZOOM_HALF_WIDTH
-    _zoom_curves(ax, result, inside)
+    _zoom_curves(ax, result)
     _zoom_samples(ax, result)
     for crossing in peak.crossings:
         if abs(crossing.time - peak.time) <= ZOOM_HALF_WIDTH:

@@ -38,10 +38,12 @@ from solvers.independent.speed_peak import (
 from solvers.numerics.speed_window import TIE_TOL, check_handles, possible_intervals
 from solvers.scenario import SpeedLimitSettings, TurnaroundScenario
 from solvers.tasks.speed_limit import (
+    FINE_STEP,
     PeakState,
     check_window,
     independent_peak,
     peak_problems,
+    ratios_near_peak,
     sample_grid,
     speed_limit,
     speed_limit_within,
@@ -119,6 +121,19 @@ def test_contest_peak_is_where_the_summary_says(contest):
     assert before["time_s"] < answer["time_at_1_m_per_s_s"] < after["time_s"]
     assert summary["contest_window"]["same_as_whole_passage"]
     assert summary["max_head_speed"] == answer["max_head_speed_m_per_s"]
+    # Each scan's bracket lies in the one before and holds the peak; the fine scan
+    # samples the middle scan's bracket only.
+    search, t = summary["search"], answer["time_at_1_m_per_s_s"]
+    for outer, inner in (
+        ("bracket_s", "middle_bracket_s"),
+        ("middle_bracket_s", "candidate_spans_s"),
+    ):
+        for lo, hi in search[inner]:
+            assert any(a <= lo <= hi <= b for a, b in search[outer]), (inner, lo, hi)
+        assert any(lo <= t <= hi for lo, hi in search[inner]), inner
+    ((lo, hi),) = search["middle_bracket_s"]
+    assert answer["fine_scan_s"] == [lo, hi]
+    assert search["fine_samples"] == round((hi - lo) / search["fine_step_s"]) + 1
 
 
 @pytest.mark.slow
@@ -323,6 +338,37 @@ def test_a_short_dragon_matches_a_dense_independent_search():
     assert abs(moment - result.peak.time) <= 1e-5
     same, reused = speed_limit_within(result, (-100.0, 100.0))
     assert reused and same is result
+    # The zoom's closer look (the front of the chain only) has the fine scan's values.
+    times, ratios = ratios_near_peak(result, 0.6, 9)
+    assert ratios.shape == (9, times.size) and np.all(np.abs(times - result.peak.time) <= 0.6)
+    fine = result.peak.fine
+    shared, here, there = np.intersect1d(times, fine.times, return_indices=True)
+    assert shared.size == fine.times.size  # the fine scan lies inside the zoom here
+    np.testing.assert_allclose(ratios[:, here], fine.speed[:9, there], rtol=0, atol=1e-12)
+
+
+def test_the_middle_scan_leaves_the_fine_scan_the_same_moments_and_peak():
+    """The middle scan (every 0.1 s of the scan's bracket) keeps the stretch that may hold
+    the peak; the fine scan samples there the moments, bit for bit, that the fine grid of
+    the whole bracket has, and finds the same peak as that grid without a middle scan."""
+    dragon, geometry = Dragon(n_benches=30), s_curve(1.7, 4.5, 1.8)
+    window = supported_window(dragon)
+    narrowed = speed_peak(geometry, window, dragon)
+    whole = speed_peak(geometry, window, dragon, middle_step=FINE_STEP)  # no middle scan
+    assert whole.middle is None and whole.middle_bracket == whole.bracket
+    assert narrowed.bracket == whole.bracket
+    assert narrowed.middle is not None and narrowed.middle.times.size > 1
+    spans = narrowed.middle_bracket
+    assert all(any(a <= lo < hi <= b for a, b in whole.bracket) for lo, hi in spans)
+    slack = 1e-9 * FINE_STEP
+    kept = [any(lo - slack <= t <= hi + slack for lo, hi in spans) for t in whole.fine.times]
+    np.testing.assert_array_equal(narrowed.fine.times, whole.fine.times[kept])
+    assert narrowed.fine.times.size < whole.fine.times.size
+    np.testing.assert_array_equal(narrowed.fine.speed, whole.fine.speed[:, kept])
+    assert any(lo <= narrowed.time <= hi for lo, hi in spans)
+    assert abs(narrowed.ratio - whole.ratio) <= 1e-12 * whole.ratio
+    assert abs(narrowed.time - whole.time) <= 1e-9
+    assert narrowed.tied_handles == whole.tied_handles and narrowed.kind == whole.kind
 
 
 @pytest.mark.parametrize(

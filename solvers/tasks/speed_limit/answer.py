@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from formulation.dragon import Dragon
+from formulation.dragon import Dragon, prefix_dragon
 from formulation.turnaround import TurnaroundGeometry, TurnaroundPath
 from solvers.independent.speed_peak import (
     REFERENCE_STEP,
@@ -30,6 +30,7 @@ from solvers.independent.speed_peak import (
     state_disagreement,
 )
 from solvers.numerics.path_eval import PathEvaluator
+from solvers.numerics.speed_window import sample_grid
 from solvers.numerics.verification import POSITION_TOL, SPEED_TOL, VerificationError
 from solvers.tasks.speed_limit.nlp_route import FINE_STEP, JOINTS, SpeedPeak
 from solvers.tasks.turnaround import reference_curve, supported_times, turnaround_trajectory
@@ -295,6 +296,41 @@ def direct_check(result: SpeedLimit) -> dict:
         "fastest_handle_speed_m_per_s": fastest,
         "difference_from_limit_m_per_s": fastest - result.limit,
     }
+
+
+def ratios_near_peak(
+    result: SpeedLimit, half_width: float, n_handles: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(moments, ratios of handles 0 .. n_handles - 1) on the fine grid within
+    ``half_width`` (s) of the peak, for a closer look (the figure's zoom).
+
+    The fine scan covers only the middle scan's bracket, so these come from one
+    more solve of the Task 4 model, for the front of the chain only (rho_k depends
+    on handles 0..k), on the :data:`FINE_STEP` grid of the scan's bracket that
+    holds the peak: the moments the fine scan has wherever the two overlap. The
+    front is long enough for the model to hold then (its tail still on the
+    in-spiral, ``supported_times``).
+    """
+    peak, geometry = result.peak, result.geometry
+    lo, hi = next((a, b) for a, b in peak.bracket if a <= peak.time <= b)
+    grid = sample_grid(lo, hi, FINE_STEP)
+    times = grid[np.abs(grid - peak.time) <= half_width]
+    benches = max(n_handles - 1, 2)  # two benches at least
+    front = prefix_dragon(result.dragon, benches)
+    while front != result.dragon and supported_times(1.0, front)[1] < times.max():
+        benches += 1
+        front = prefix_dragon(result.dragon, benches)
+    motion = turnaround_trajectory(
+        times,
+        geometry.pitch,
+        geometry.radius,
+        geometry.ratio,
+        1.0,
+        front,
+        geometry.entry_theta,
+        geometry.exit_theta,
+    )
+    return times, motion.speed[:n_handles]
 
 
 def _sampling_row(

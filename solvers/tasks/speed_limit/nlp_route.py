@@ -4,8 +4,11 @@
    grid over the window (:data:`SCAN_STEP`) gives every handle's rho. A local
    Lipschitz bound (``solvers.numerics.speed_window.possible_intervals``) keeps
    the grid intervals that could hold a value above the best sample; they form
-   the bracket. A second call on a fine grid (:data:`FINE_STEP`) inside the
-   bracket narrows it and names the candidate handles.
+   the bracket. A second call on a finer grid (:data:`MIDDLE_STEP`) inside the
+   bracket narrows it by the same bound, and a third on the fine grid
+   (:data:`FINE_STEP`) inside what is left narrows it for each handle and names
+   the candidate handles. (Every call costs in proportion to its samples: the
+   middle scan spares the fine scan most of the scan's bracket.)
 2. **Kinks.** The path's curvature jumps at its joints (entry, tangent point,
    exit), so rho_k has a kink whenever one of the handles 0..k (rho_k depends on
    these only: the rates follow by forward substitution) crosses a joint. Each
@@ -54,8 +57,13 @@ The scan is the costliest step and its cost is proportional to its samples; a co
 widens the bracket, which the fine scan pays for. Measured on the contest (one run each,
 fresh processes): the whole of ``speed_limit(parallel=True)`` took 8.6, 7.2, 6.8 and 7.4 s
 at 0.5, 1, 1.5 and 2 s. 1 s is nearly the best and among the grids the run re-checks."""
+MIDDLE_STEP = 0.1
+"""Grid step (s) of the middle scan, inside the scan's bracket. Its own bracket is what the
+fine scan samples: on the contest [14.3, 14.7] s of the scan's [12, 16] s, 41 + 21 samples
+instead of the fine scan's 201 over the whole of [12, 16]. Grids of 0.1 s bracket the peak at
+both phases (``q5.json``, ``bracket_check``)."""
 FINE_STEP = 0.02
-"""Grid step (s) of the second scan, inside the bracket."""
+"""Grid step (s) of the fine scan, inside the middle scan's bracket."""
 END_GAP = 1e-7
 """A maximiser closer than this (s) to an end of its piece lies on that end."""
 JOINTS = ("entry", "tangent point", "exit")
@@ -212,12 +220,14 @@ class SpeedPeak:
         :func:`front_handles`); so are the candidates' states.
     candidates
         Every evaluated candidate, for the record.
-    scan, fine
-        The two scans (all handles' ratios on the grids).
+    scan, middle, fine
+        The three scans (all handles' ratios on the grids); ``middle`` is None
+        when its step is not between the other two (a short window).
     handles
         The handles that count.
-    bracket, fine_bracket
-        The runs (s) that may hold the maximum, from each scan.
+    bracket, middle_bracket, fine_bracket
+        The runs (s) that may hold the maximum, from each scan
+        (``middle_bracket`` is ``bracket`` when there is no middle scan).
     crossings
         Every joint crossing solved exactly (in the candidate spans, and the
         nearest ones around the peak).
@@ -236,9 +246,11 @@ class SpeedPeak:
     state: PeakState
     candidates: tuple[Candidate, ...]
     scan: Trajectory
+    middle: Trajectory | None
     fine: Trajectory
     handles: tuple[int, ...]
     bracket: tuple[tuple[float, float], ...]
+    middle_bracket: tuple[tuple[float, float], ...]
     fine_bracket: tuple[tuple[float, float], ...]
     crossings: tuple[Crossing, ...]
     seconds: dict = field(default_factory=dict)
@@ -254,9 +266,47 @@ def _column(motion: Trajectory, j: int) -> PeakState:
     return PeakState(float(motion.times[j]), motion.u[:, j].copy(), motion.du_dt[:, j].copy())
 
 
-def _fine_times(scan: Trajectory, runs: list[tuple[int, int]], step: float) -> np.ndarray:
-    grids = [sample_grid(scan.times[i], scan.times[j], step) for i, j in runs]
-    return np.unique(np.concatenate(grids))
+def _fine_times(
+    scan: Trajectory,
+    runs: list[tuple[int, int]],
+    step: float,
+    within: list[tuple[float, float]] | None = None,
+) -> np.ndarray:
+    """A grid of ``step`` over each run (i, j) of the scan's samples, from the run's start.
+
+    With ``within`` (spans in s), only its moments inside a span are kept: the
+    same moments, bit for bit, as the whole run's grid has there, whichever
+    scan narrowed the run to the spans.
+    """
+    times = np.unique(
+        np.concatenate([sample_grid(scan.times[i], scan.times[j], step) for i, j in runs])
+    )
+    if within is None:
+        return times
+    slack = 1e-9 * step  # a span's ends are moments of another grid, equal up to rounding
+    inside = np.zeros(times.size, bool)
+    for lo, hi in within:
+        inside |= (times >= lo - slack) & (times <= hi + slack)
+    return times[inside]
+
+
+def _narrowed_runs(motion: Trajectory, step: float, handles: np.ndarray) -> list[tuple[int, int]]:
+    """Runs (i, j) of the samples of ``motion`` (a grid of step ``step`` over one or more
+    bracket runs) whose intervals may reach its best sample of ``handles``.
+
+    The bound is :func:`possible_intervals`' on the largest ratio of ``handles``
+    at each sample, applied within each contiguous run of the grid (the gaps
+    between bracket runs are not intervals of it), with the best sample of all
+    runs as the level.
+    """
+    envelope = motion.speed[handles].max(axis=0)
+    best = float(envelope.max())
+    runs = []
+    for i, j in _fine_runs(motion.times, step):
+        if j > i:
+            for a, b in possible_intervals(motion.times[i : j + 1], envelope[i : j + 1], best):
+                runs.append((i + a, i + b))
+    return runs
 
 
 def _fine_runs(times: np.ndarray, step: float) -> list[tuple[int, int]]:
@@ -361,18 +411,20 @@ def _classify(
 class _Crossings:
     """The exact joint crossings solved so far, keyed by (handle, joint): each happens once.
 
-    Seeds come from the nearest sample of the fine scan or, outside it, of the scan.
+    Seeds come from the nearest sample of any scan (the fine, the middle or the scan).
     """
 
     problems: PeakProblems
     fine: Trajectory
     scan: Trajectory
     q: np.ndarray
+    middle: Trajectory | None = None
     solved: dict[tuple[int, str], tuple[Crossing, PeakState]] = field(default_factory=dict)
 
     def seed(self, t: float) -> PeakState:
-        """The sample nearest ``t`` in either scan."""
-        near = [_nearest_column(motion, t) for motion in (self.fine, self.scan)]
+        """The sample nearest ``t`` in any scan."""
+        scans = [m for m in (self.fine, self.middle, self.scan) if m is not None]
+        near = [_nearest_column(motion, t) for motion in scans]
         return min(near, key=lambda state: abs(state.time - t))
 
     def exact(self, estimate: Crossing) -> tuple[Crossing, PeakState]:
@@ -447,8 +499,8 @@ def _winner(candidates: list[Candidate], scan_step: float) -> Candidate:
     if winner.kind == "bracket end":
         raise RuntimeError(
             f"speed peak: handle {winner.handle}'s largest ratio {winner.ratio:.9f} lies at the "
-            f"end of the bracket ({winner.state.time:.6f} s): the scan's bracket missed the "
-            f"maximum; try a smaller scan_step than {scan_step} s"
+            f"end of the bracket ({winner.state.time:.6f} s): the scans' bracket missed the "
+            f"maximum; try a smaller scan_step than {scan_step} s (or middle_step)"
         )
     return winner
 
@@ -460,6 +512,7 @@ def speed_peak(
     scan_step: float = SCAN_STEP,
     fine_step: float = FINE_STEP,
     handles: Sequence[int] | None = None,
+    middle_step: float = MIDDLE_STEP,
 ) -> SpeedPeak:
     """rho*, the largest speed ratio of any handle over ``window``, by scans and NLPs.
 
@@ -477,6 +530,9 @@ def speed_peak(
         window shorter than eight steps, an eighth of the window.
     handles
         Only these handles count (default: all).
+    middle_step
+        Grid step (s) of the middle scan between the two (shrunk likewise); the
+        middle scan is left out unless its step lies strictly between theirs.
 
     Raises
     ------
@@ -492,6 +548,7 @@ def speed_peak(
     chosen = check_handles(handles, dragon.n_handles)
     scan_step = check_step("scan_step", scan_step, window)
     fine_step = check_step("fine_step", fine_step, window)
+    middle_step = check_step("middle_step", middle_step, window)
     clock: dict[str, float] = {}
     started = time.perf_counter()
     scan = _motion(sample_grid(*window, scan_step), geometry, dragon)
@@ -499,7 +556,17 @@ def speed_peak(
     clock["scan"] = time.perf_counter() - started
 
     started = time.perf_counter()
-    fine = _motion(_fine_times(scan, runs, fine_step), geometry, dragon)
+    middle, narrowed = None, None
+    if fine_step < middle_step < scan_step:
+        middle = _motion(_fine_times(scan, runs, middle_step), geometry, dragon)
+        narrowed = [
+            (float(middle.times[i]), float(middle.times[j]))
+            for i, j in _narrowed_runs(middle, middle_step, chosen)
+        ]
+    clock["middle scan"] = time.perf_counter() - started
+
+    started = time.perf_counter()
+    fine = _motion(_fine_times(scan, runs, fine_step, narrowed), geometry, dragon)
     best = float(fine.speed[chosen].max())
     spans = _candidate_spans(fine, fine_step, chosen, best)
     clock["fine scan"] = time.perf_counter() - started
@@ -511,7 +578,7 @@ def speed_peak(
 
     started = time.perf_counter()
     q = problems.nlps.layout.pack(geometry.path_params(), 1.0, 0.0)
-    crossings = _Crossings(problems, fine, scan, q)
+    crossings = _Crossings(problems, fine, scan, q, middle)
     candidates = [
         candidate
         for k, span in spans
@@ -541,9 +608,13 @@ def speed_peak(
         state=winner.state,
         candidates=tuple(candidates),
         scan=scan,
+        middle=middle,
         fine=fine,
         handles=tuple(int(k) for k in chosen),
         bracket=tuple((float(scan.times[i]), float(scan.times[j])) for i, j in runs),
+        middle_bracket=tuple(
+            narrowed or ((float(scan.times[i]), float(scan.times[j])) for i, j in runs)
+        ),
         fine_bracket=tuple(
             sorted({(float(fine.times[i]), float(fine.times[j])) for _, (i, j) in spans})
         ),
