@@ -172,15 +172,23 @@ def spiral_angle(pitch: float, s: np.ndarray) -> np.ndarray:
     return _spiral_angle(require_positive("pitch", pitch) / (2 * math.pi), np.asarray(s, float))
 
 
-def _spiral_angle(b: float, s: np.ndarray) -> np.ndarray:
+def _spiral_angle(b: float, s: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
     """:func:`spiral_angle` for ``b = pitch / (2 pi)``, unchecked (the hot path of the chain).
 
     Newton's method from sqrt(2 s / b), which over-estimates the root
     (s(theta) >= b theta^2 / 2); s is increasing and convex, so the iterates
     decrease monotonically and stop when they no longer do. Each step evaluates
     sqrt(1 + theta^2) once, for s(theta) and for s'(theta) = b sqrt(1 + theta^2).
+
+    ``near`` (NaN where unknown) is a polar angle close to the root, e.g. the
+    root at a nearby arc length: the start is then the smaller of it and
+    sqrt(2 s / b). From below the root the first step lands above it
+    (convexity), and from there the iterates fall monotonically as before; a
+    close start needs two or three steps instead of five.
     """
     theta = np.sqrt(2 * s / b)
+    if near is not None:
+        theta = np.fmin(theta, near)  # fmin: a NaN of ``near`` keeps the usual start
     for _ in range(_MAX_NEWTON):
         q = np.sqrt(1.0 + theta * theta)
         step = (0.5 * b * (theta * q + np.arcsinh(theta)) - s) / (b * q)
@@ -298,9 +306,13 @@ def _arc_angle(curve: SCurve, u: np.ndarray, which: int) -> np.ndarray:
     return curve.start2 + ((-u - curve.length1) / curve.r2) * np.sign(curve.turn2)
 
 
-def _spiral_sample(curve: SCurve, s: np.ndarray, sign: float) -> tuple[np.ndarray, ...]:
-    """Points ``sign * p(theta)`` and unit tangents ``p'(theta) / |p'|`` at spiral arc length s."""
-    return _spiral_sample_at(curve.b, _spiral_angle(curve.b, s), sign)
+def _spiral_sample(
+    curve: SCurve, s: np.ndarray, sign: float, near: np.ndarray | None = None
+) -> tuple[np.ndarray, ...]:
+    """Points ``sign * p(theta)``, unit tangents ``p'(theta) / |p'|`` and theta at spiral
+    arc length s (``near``: as for :func:`_spiral_angle`)."""
+    theta = _spiral_angle(curve.b, s, near)
+    return (*_spiral_sample_at(curve.b, theta, sign), theta)
 
 
 def _spiral_sample_at(b: float, theta: np.ndarray, sign: float) -> tuple[np.ndarray, ...]:
@@ -318,21 +330,34 @@ def _sample(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, ...]:
     The tangent points towards the tail, against the motion. On both spirals
     theta grows with the distance from the S-curve; on the out-spiral the point
     is -p(theta) and theta falls as u grows, so there too dp/du = p' / |p'|.
-    When every ``u`` is on one spiral (most calls of the chain) the pieces are not
-    masked; empty pieces are skipped.
+    """
+    return _sample_near(curve, u)[:4]
+
+
+def _sample_near(
+    curve: SCurve, u: np.ndarray, near: np.ndarray | None = None
+) -> tuple[np.ndarray, ...]:
+    """:func:`_sample`, and the spirals' polar angle theta at ``u`` (NaN on the arcs).
+
+    ``near`` (the shape of ``u``) holds polar angles close to the spiral's at each
+    ``u`` where known, NaN elsewhere: the angles of a nearby sample, which start
+    the inversion (:func:`_spiral_angle`). When every ``u`` is on one spiral (most
+    calls of the chain) the pieces are not masked; empty pieces are skipped.
     """
     u = np.asarray(u, float)
     if u.size and u.min() >= 0:
-        return _spiral_sample(curve, curve.s_entry + u, 1.0)
+        return _spiral_sample(curve, curve.s_entry + u, 1.0, near)
     if u.size and u.max() < -curve.length:
-        return _spiral_sample(curve, curve.s_exit - u - curve.length, -1.0)
+        return _spiral_sample(curve, curve.s_exit - u - curve.length, -1.0, near)
     x, y, tx, ty = (np.empty(u.shape) for _ in range(4))
+    theta = np.full(u.shape, np.nan)
     inward, first, second, outward = _pieces(curve, u)
     for mask, sign, shift in ((inward, 1.0, False), (outward, -1.0, True)):
         if not mask.any():
             continue
         s = curve.s_exit - u[mask] - curve.length if shift else curve.s_entry + u[mask]
-        x[mask], y[mask], tx[mask], ty[mask] = _spiral_sample(curve, s, sign)
+        start = None if near is None else near[mask]
+        x[mask], y[mask], tx[mask], ty[mask], theta[mask] = _spiral_sample(curve, s, sign, start)
     for mask, which, centre, r, turn in (
         (first, 1, curve.centre1, curve.r1, curve.turn1),
         (second, 2, curve.centre2, curve.r2, curve.turn2),
@@ -344,7 +369,7 @@ def _sample(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, ...]:
         y[mask] = centre[1] + r * np.sin(phi)
         sense = -np.sign(turn)  # u runs against the arc's sense of travel
         tx[mask], ty[mask] = -sense * np.sin(phi), sense * np.cos(phi)
-    return x, y, tx, ty
+    return x, y, tx, ty, theta
 
 
 def points(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -359,12 +384,15 @@ def tangents(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return tx, ty
 
 
-def _distance_and_slope(curve: SCurve, w: np.ndarray, px: np.ndarray, py: np.ndarray):
-    """f(w) = |p(w) - p_front|, df/dw, and the sample (x, y, tx, ty) of the path at w."""
-    qx, qy, tx, ty = _sample(curve, w)
+def _distance_and_slope(
+    curve: SCurve, w: np.ndarray, px: np.ndarray, py: np.ndarray, near: np.ndarray | None = None
+):
+    """f(w) = |p(w) - p_front|, df/dw, the sample (x, y, tx, ty) of the path at w and the
+    spirals' polar angles there (``near``: as for :func:`_sample_near`)."""
+    qx, qy, tx, ty, theta = _sample_near(curve, w, near)
     dx, dy = qx - px, qy - py
     f = np.sqrt(dx * dx + dy * dy)  # not np.hypot: 7 times slower, no overflow to guard
-    return f, (dx * tx + dy * ty) / f, (qx, qy, tx, ty)
+    return f, (dx * tx + dy * ty) / f, (qx, qy, tx, ty), theta
 
 
 def _next_handle(
@@ -380,10 +408,12 @@ def _next_handle(
     ``(px, py)`` is p(u). Returns w and the sample (x, y, tx, ty) of the path at w,
     which the chain reuses as the next handle's front point. Newton's method starts
     at the point where the tracing stopped, from the residual already evaluated there.
+    Each evaluation starts the spirals' inversion from the polar angles of the one
+    before at the same entries (``theta``): they move by a tracing or Newton step.
     """
     bound = 2 / d + curve.max_curvature
     lo = u + d
-    f, slope, _ = _distance_and_slope(curve, lo, px, py)
+    f, slope, _, theta = _distance_and_slope(curve, lo, px, py)
     # Only the entries not yet safe move, so only they are traced on: a safe entry's
     # residual would come out the same at every step.
     moving = np.arange(lo.size)
@@ -397,19 +427,21 @@ def _next_handle(
         if (gap <= _STALLED_TRACE).all():
             break  # no entry can move any more: a double root (a fold of the chain)
         lo[moving] += gap
-        fm, slope_m, _ = _distance_and_slope(curve, lo[moving], px[moving], py[moving])
+        fm, slope_m, _, theta[moving] = _distance_and_slope(
+            curve, lo[moving], px[moving], py[moving], theta[moving]
+        )
         f[moving], slope[moving] = fm, slope_m
     if not safe.all():
         raise RuntimeError(f"sphere tracing did not reach the nearest root in {max_trace} steps")
     w = lo
     for i in range(_MAX_NEWTON):
         if i:
-            f, slope, _ = _distance_and_slope(curve, w, px, py)
+            f, slope, _, theta = _distance_and_slope(curve, w, px, py, theta)
         step = (d - f) / slope
         w = w + step
         if (np.abs(step) <= _NEWTON_STEP_TOL).all():
             break
-    f, _, sample = _distance_and_slope(curve, w, px, py)
+    f, _, sample, _ = _distance_and_slope(curve, w, px, py, theta)
     if not ((np.abs(f - d) <= _ROOT_TOL).all() and (w >= lo).all()):
         raise RuntimeError("Newton's method did not converge to the nearest root")
     return w, sample
