@@ -119,6 +119,11 @@ class IpoptSettings:
             # (a reverse sweep through the whole NLP): nothing here reads them, and at
             # 471 slices of the turnaround it was half the time of a solve (0.65 -> 0.32 s).
             "calc_lam_p": False,
+            # With no multipliers of the parameters (above) and calc_f, calc_g and calc_lam_x
+            # off (CasADi's default), nothing reads CasADi's "nlp_grad" function, the gradient
+            # of the Lagrangian that it builds for them: a quarter of building the 471-slice
+            # turnaround model (0.40 -> 0.30 s).
+            "no_nlp_grad": True,
             "ipopt.sb": "yes",
             "ipopt.print_level": 5 if self.verbose else 0,
             "ipopt.tol": self.tol,
