@@ -129,10 +129,10 @@ def test_contest_peak_is_where_the_summary_says(contest):
         ("middle_bracket_s", "candidate_spans_s"),
     ):
         for lo, hi in search[inner]:
-            assert any(a <= lo <= hi <= b for a, b in search[outer]), (inner, lo, hi)
+            assert any(a - 1e-9 <= lo <= hi <= b + 1e-9 for a, b in search[outer]), (inner, lo, hi)
         assert any(lo <= t <= hi for lo, hi in search[inner]), inner
     ((lo, hi),) = search["middle_bracket_s"]
-    assert answer["fine_scan_s"] == [lo, hi]
+    assert answer["fine_scan_s"] == pytest.approx([lo, hi], abs=1e-9)
     assert search["fine_samples"] == round((hi - lo) / search["fine_step_s"]) + 1
 
 
@@ -347,25 +347,29 @@ def test_a_short_dragon_matches_a_dense_independent_search():
     np.testing.assert_allclose(ratios[:, here], fine.speed[:9, there], rtol=0, atol=1e-12)
 
 
-def test_the_middle_scan_leaves_the_fine_scan_the_same_moments_and_peak():
-    """The middle scan (every 0.1 s of the scan's bracket) keeps the stretch that may hold
-    the peak; the fine scan samples there the moments, bit for bit, that the fine grid of
-    the whole bracket has, and finds the same peak as that grid without a middle scan."""
+@pytest.mark.parametrize("middle_step", [0.1, 0.07])
+def test_the_middle_scan_leaves_the_fine_scan_the_same_moments_and_peak(middle_step):
+    """The middle scan keeps the stretches that may hold the peak; the fine scan samples
+    them with the moments, bit for bit, that the fine grid of the whole bracket has there,
+    covers each stretch to its ends (also for a middle step that is not a multiple of the
+    fine one, 0.07 s), and finds the same peak as that grid without a middle scan."""
     dragon, geometry = Dragon(n_benches=30), s_curve(1.7, 4.5, 1.8)
     window = supported_window(dragon)
-    narrowed = speed_peak(geometry, window, dragon)
+    narrowed = speed_peak(geometry, window, dragon, middle_step=middle_step)
     whole = speed_peak(geometry, window, dragon, middle_step=FINE_STEP)  # no middle scan
     assert whole.middle is None and whole.middle_bracket == whole.bracket
     assert narrowed.bracket == whole.bracket
     assert narrowed.middle is not None and narrowed.middle.times.size > 1
-    spans = narrowed.middle_bracket
-    assert all(any(a <= lo < hi <= b for a, b in whole.bracket) for lo, hi in spans)
-    slack = 1e-9 * FINE_STEP
-    kept = [any(lo - slack <= t <= hi + slack for lo, hi in spans) for t in whole.fine.times]
-    np.testing.assert_array_equal(narrowed.fine.times, whole.fine.times[kept])
-    assert narrowed.fine.times.size < whole.fine.times.size
+    fine = narrowed.fine.times
+    kept = np.isin(whole.fine.times, fine)
+    assert kept.sum() == fine.size < whole.fine.times.size  # a subset, bit for bit
     np.testing.assert_array_equal(narrowed.fine.speed, whole.fine.speed[:, kept])
-    assert any(lo <= narrowed.time <= hi for lo, hi in spans)
+    for lo, hi in narrowed.middle_bracket:
+        assert any(a <= lo < hi <= b for a, b in whole.bracket)
+        inside = fine[(fine >= lo - FINE_STEP) & (fine <= hi + FINE_STEP)]
+        assert inside.min() <= lo + 1e-12 and inside.max() >= hi - 1e-12, (lo, hi, inside)
+        assert np.diff(inside).max() <= FINE_STEP * (1 + 1e-9)  # no gap inside the stretch
+    assert any(lo <= narrowed.time <= hi for lo, hi in narrowed.middle_bracket)
     assert abs(narrowed.ratio - whole.ratio) <= 1e-12 * whole.ratio
     assert abs(narrowed.time - whole.time) <= 1e-9
     assert narrowed.tied_handles == whole.tied_handles and narrowed.kind == whole.kind

@@ -21,6 +21,7 @@ import numpy as np
 
 from formulation.dragon import Dragon, prefix_dragon
 from formulation.turnaround import TurnaroundGeometry, TurnaroundPath
+from formulation.validation import require_positive
 from solvers.independent.speed_peak import (
     REFERENCE_STEP,
     IndependentPeak,
@@ -280,8 +281,16 @@ def direct_check(result: SpeedLimit) -> dict:
     speed, geometry = result.max_head_speed, result.geometry
     earliest, latest = supported_times(speed, result.dragon)
     moment = min(max(result.peak_time_at_max_speed(), earliest), latest)  # rounding at the ends
+    g = geometry
     motion = turnaround_trajectory(
-        np.array([moment]), geometry.pitch, geometry.radius, geometry.ratio, speed, result.dragon
+        np.array([moment]),
+        g.pitch,
+        g.radius,
+        g.ratio,
+        speed,
+        result.dragon,
+        g.entry_theta,
+        g.exit_theta,
     )
     fastest = float(motion.speed[:, 0].max())
     if not abs(fastest - result.limit) <= DIRECT_TOL:
@@ -311,10 +320,14 @@ def ratios_near_peak(
     front is long enough for the model to hold then (its tail still on the
     in-spiral, ``supported_times``).
     """
+    half_width = require_positive("half_width", half_width, "s")
     peak, geometry = result.peak, result.geometry
-    lo, hi = next((a, b) for a, b in peak.bracket if a <= peak.time <= b)
-    grid = sample_grid(lo, hi, FINE_STEP)
-    times = grid[np.abs(grid - peak.time) <= half_width]
+    holding = [(a, b) for a, b in peak.bracket if a <= peak.time <= b]
+    if not holding:
+        raise RuntimeError(f"speed limit: no bracket of the scan holds the peak at {peak.time} s")
+    grid = sample_grid(*holding[0], FINE_STEP)
+    near = np.abs(grid - peak.time)
+    times = grid[near <= max(half_width, near.min())]  # the nearest moment at least
     benches = max(n_handles - 1, 2)  # two benches at least
     front = prefix_dragon(result.dragon, benches)
     while front != result.dragon and supported_times(1.0, front)[1] < times.max():

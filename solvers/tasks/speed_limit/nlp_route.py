@@ -257,8 +257,9 @@ class SpeedPeak:
 
 
 def _motion(times: np.ndarray, geometry: TurnaroundGeometry, dragon: Dragon) -> Trajectory:
+    g = geometry
     return turnaround_trajectory(
-        times, geometry.pitch, geometry.radius, geometry.ratio, 1.0, dragon, geometry.entry_theta
+        times, g.pitch, g.radius, g.ratio, 1.0, dragon, g.entry_theta, g.exit_theta
     )
 
 
@@ -274,9 +275,11 @@ def _fine_times(
 ) -> np.ndarray:
     """A grid of ``step`` over each run (i, j) of the scan's samples, from the run's start.
 
-    With ``within`` (spans in s), only its moments inside a span are kept: the
-    same moments, bit for bit, as the whole run's grid has there, whichever
-    scan narrowed the run to the spans.
+    With ``within`` (spans in s), only the moments that cover a span are kept:
+    those inside it and, where an end of the span is not a moment of this grid
+    (a middle step that is not a multiple of ``step``), the nearest moment
+    beyond that end. They are the whole run's moments there, bit for bit,
+    whichever scan narrowed the run to the spans.
     """
     times = np.unique(
         np.concatenate([sample_grid(scan.times[i], scan.times[j], step) for i, j in runs])
@@ -285,8 +288,11 @@ def _fine_times(
         return times
     slack = 1e-9 * step  # a span's ends are moments of another grid, equal up to rounding
     inside = np.zeros(times.size, bool)
+    last = times.size - 1
     for lo, hi in within:
-        inside |= (times >= lo - slack) & (times <= hi + slack)
+        first = max(int(np.searchsorted(times, lo + slack, side="right")) - 1, 0)
+        end = min(int(np.searchsorted(times, hi - slack, side="left")), last)
+        inside[first : end + 1] = True
     return times[inside]
 
 
