@@ -437,13 +437,14 @@ def test_spiral_angle_inverts_arc_length(turnaround_curve):
 
 
 def test_spiral_angle_from_a_nearby_angle_is_the_same_root(turnaround_curve):
-    """A start near the root (below, above, far below, unknown) gives the root of the
-    usual start, to rounding."""
+    """A start near the root (below, above, far below, at zero, unknown) gives the root of
+    the usual start, to rounding."""
     ref, _ = turnaround_curve
     b = 1.7 / (2 * math.pi)
     s = np.geomspace(1e-3, 1e5, 200)
     root = ref._spiral_angle(b, s)
-    for near in (root * (1 - 1e-6), root * (1 + 1e-3), root / 3, np.full(s.shape, np.nan)):
+    starts = (root * (1 - 1e-6), root * (1 + 1e-3), root / 3, np.zeros(s.shape), 1e-300 + 0 * s)
+    for near in (*starts, np.full(s.shape, np.nan)):
         theta = ref._spiral_angle(b, s, near)
         np.testing.assert_allclose(theta, root, rtol=4e-16, atol=0)
         np.testing.assert_allclose(arc_length(1.7, theta), s, rtol=4e-15, atol=0)
