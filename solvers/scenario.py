@@ -424,19 +424,10 @@ def _turnaround_motion(
     verify: bool,
 ) -> tuple[Any, bool, dict]:
     """(trajectory, verified, agreement) of the scenario's dragon on ``geometry``."""
-    from solvers.tasks.turnaround import turnaround_trajectory, verify_turnaround
+    from solvers.tasks.turnaround import geometry_trajectory, verify_turnaround
 
     times = np.atleast_1d(np.asarray(times, float))
-    found = turnaround_trajectory(
-        times,
-        geometry.pitch,
-        geometry.radius,
-        geometry.ratio,
-        scenario.head_speed,
-        scenario.dragon,
-        entry_theta=geometry.entry_theta,
-        exit_theta=geometry.exit_theta,
-    )
+    found = geometry_trajectory(times, geometry, scenario.head_speed, scenario.dragon)
     if not verify:
         return found, False, {}
     agreement = verify_turnaround(found, geometry, scenario.head_speed, scenario.dragon)

@@ -265,6 +265,20 @@ class TurnaroundSolver(TrajectorySolver):
         return secant_chain_guess_function(path, dragon)
 
 
+def geometry_trajectory(
+    times: np.ndarray,
+    geometry: TurnaroundGeometry,
+    head_speed: float = 1.0,
+    dragon: Dragon = CONTEST_DRAGON,
+) -> Trajectory:
+    """:func:`turnaround_trajectory` along ``geometry`` itself: its pitch, radius, ratio,
+    entry and exit angles."""
+    g = geometry
+    return turnaround_trajectory(
+        times, g.pitch, g.radius, g.ratio, head_speed, dragon, g.entry_theta, g.exit_theta
+    )
+
+
 @functools.lru_cache(maxsize=8)
 def _solver(dragon: Dragon, n_times: int) -> TurnaroundSolver:
     return TurnaroundSolver(dragon, n_times)

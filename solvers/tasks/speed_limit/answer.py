@@ -34,7 +34,7 @@ from solvers.numerics.path_eval import PathEvaluator
 from solvers.numerics.speed_window import sample_grid
 from solvers.numerics.verification import POSITION_TOL, SPEED_TOL, VerificationError
 from solvers.tasks.speed_limit.nlp_route import FINE_STEP, JOINTS, SpeedPeak
-from solvers.tasks.turnaround import reference_curve, supported_times, turnaround_trajectory
+from solvers.tasks.turnaround import geometry_trajectory, reference_curve, supported_times
 
 AGREEMENT_TOL = 1e-6
 """Largest accepted difference (m/s) of the NLP's and the independent max head speed."""
@@ -281,17 +281,7 @@ def direct_check(result: SpeedLimit) -> dict:
     speed, geometry = result.max_head_speed, result.geometry
     earliest, latest = supported_times(speed, result.dragon)
     moment = min(max(result.peak_time_at_max_speed(), earliest), latest)  # rounding at the ends
-    g = geometry
-    motion = turnaround_trajectory(
-        np.array([moment]),
-        g.pitch,
-        g.radius,
-        g.ratio,
-        speed,
-        result.dragon,
-        g.entry_theta,
-        g.exit_theta,
-    )
+    motion = geometry_trajectory(np.array([moment]), geometry, speed, result.dragon)
     fastest = float(motion.speed[:, 0].max())
     if not abs(fastest - result.limit) <= DIRECT_TOL:
         raise VerificationError(
@@ -321,7 +311,7 @@ def ratios_near_peak(
     in-spiral, ``supported_times``).
     """
     half_width = require_positive("half_width", half_width, "s")
-    peak, geometry = result.peak, result.geometry
+    peak = result.peak
     holding = [(a, b) for a, b in peak.bracket if a <= peak.time <= b]
     if not holding:
         raise RuntimeError(f"speed limit: no bracket of the scan holds the peak at {peak.time} s")
@@ -333,17 +323,7 @@ def ratios_near_peak(
     while front != result.dragon and supported_times(1.0, front)[1] < times.max():
         benches += 1
         front = prefix_dragon(result.dragon, benches)
-    motion = turnaround_trajectory(
-        times,
-        geometry.pitch,
-        geometry.radius,
-        geometry.ratio,
-        1.0,
-        front,
-        geometry.entry_theta,
-        geometry.exit_theta,
-    )
-    return times, motion.speed[:n_handles]
+    return times, geometry_trajectory(times, result.geometry, 1.0, front).speed[:n_handles]
 
 
 def _sampling_row(

@@ -48,7 +48,7 @@ from solvers.numerics.speed_window import (
     sample_grid,
 )
 from solvers.numerics.trajectory import Trajectory
-from solvers.tasks.turnaround import supported_times, turnaround_trajectory
+from solvers.tasks.turnaround import geometry_trajectory, supported_times
 
 SCAN_STEP = 1.0
 """Grid step (s) of the scan over the whole window. On the contest's path grids of 0.1 to
@@ -256,13 +256,6 @@ class SpeedPeak:
     seconds: dict = field(default_factory=dict)
 
 
-def _motion(times: np.ndarray, geometry: TurnaroundGeometry, dragon: Dragon) -> Trajectory:
-    g = geometry
-    return turnaround_trajectory(
-        times, g.pitch, g.radius, g.ratio, 1.0, dragon, g.entry_theta, g.exit_theta
-    )
-
-
 def _column(motion: Trajectory, j: int) -> PeakState:
     return PeakState(float(motion.times[j]), motion.u[:, j].copy(), motion.du_dt[:, j].copy())
 
@@ -306,13 +299,10 @@ def _narrowed_runs(motion: Trajectory, step: float, handles: np.ndarray) -> list
     runs as the level.
     """
     envelope = motion.speed[handles].max(axis=0)
-    best = float(envelope.max())
-    runs = []
-    for i, j in _fine_runs(motion.times, step):
-        if j > i:
-            for a, b in possible_intervals(motion.times[i : j + 1], envelope[i : j + 1], best):
-                runs.append((i + a, i + b))
-    return runs
+    return [
+        span
+        for _, span in _possible_spans(motion.times, step, envelope[None], float(envelope.max()))
+    ]
 
 
 def _fine_runs(times: np.ndarray, step: float) -> list[tuple[int, int]]:
@@ -331,14 +321,23 @@ def _candidate_spans(
     A handle's possible intervals are merged into spans within each contiguous
     run of the fine grid; runs of different brackets are never joined.
     """
+    spans = _possible_spans(fine.times, step, fine.speed[handles], best)
+    return [(int(handles[row]), span) for row, span in spans]
+
+
+def _possible_spans(
+    times: np.ndarray, step: float, series: np.ndarray, level: float
+) -> list[tuple[int, tuple[int, int]]]:
+    """(row, sample span (i, j)) where row ``row`` of ``series`` may reach ``level``, by
+    :func:`possible_intervals` within each contiguous run of ``times`` (a grid of step
+    ``step`` over one or more bracket runs: the gaps between them are not its intervals).
+    Spans come run by run, and within a run row by row."""
     spans = []
-    for i, j in _fine_runs(fine.times, step):
-        if j == i:
-            continue
-        times = fine.times[i : j + 1]
-        for k in handles:
-            for a, b in possible_intervals(times, fine.speed[k, i : j + 1], best):
-                spans.append((int(k), (i + a, i + b)))
+    for i, j in _fine_runs(times, step):
+        if j > i:
+            for row, values in enumerate(series):
+                for a, b in possible_intervals(times[i : j + 1], values[i : j + 1], level):
+                    spans.append((row, (i + a, i + b)))
     return spans
 
 
@@ -557,14 +556,15 @@ def speed_peak(
     middle_step = check_step("middle_step", middle_step, window)
     clock: dict[str, float] = {}
     started = time.perf_counter()
-    scan = _motion(sample_grid(*window, scan_step), geometry, dragon)
+    scan = geometry_trajectory(sample_grid(*window, scan_step), geometry, 1.0, dragon)
     runs = possible_intervals(scan.times, scan.speed[chosen].max(axis=0))
+    bracket = tuple((float(scan.times[i]), float(scan.times[j])) for i, j in runs)
     clock["scan"] = time.perf_counter() - started
 
     started = time.perf_counter()
     middle, narrowed = None, None
     if fine_step < middle_step < scan_step:
-        middle = _motion(_fine_times(scan, runs, middle_step), geometry, dragon)
+        middle = geometry_trajectory(_fine_times(scan, runs, middle_step), geometry, 1.0, dragon)
         narrowed = [
             (float(middle.times[i]), float(middle.times[j]))
             for i, j in _narrowed_runs(middle, middle_step, chosen)
@@ -572,7 +572,7 @@ def speed_peak(
     clock["middle scan"] = time.perf_counter() - started
 
     started = time.perf_counter()
-    fine = _motion(_fine_times(scan, runs, fine_step, narrowed), geometry, dragon)
+    fine = geometry_trajectory(_fine_times(scan, runs, fine_step, narrowed), geometry, 1.0, dragon)
     best = float(fine.speed[chosen].max())
     spans = _candidate_spans(fine, fine_step, chosen, best)
     clock["fine scan"] = time.perf_counter() - started
@@ -617,10 +617,8 @@ def speed_peak(
         middle=middle,
         fine=fine,
         handles=tuple(int(k) for k in chosen),
-        bracket=tuple((float(scan.times[i]), float(scan.times[j])) for i, j in runs),
-        middle_bracket=tuple(
-            narrowed or ((float(scan.times[i]), float(scan.times[j])) for i, j in runs)
-        ),
+        bracket=bracket,
+        middle_bracket=tuple(narrowed) if middle is not None else bracket,
         fine_bracket=tuple(
             sorted({(float(fine.times[i]), float(fine.times[j])) for _, (i, j) in spans})
         ),
