@@ -44,6 +44,7 @@ from solvers.tasks.speed_limit import (
     independent_peak,
     peak_problems,
     ratios_near_peak,
+    reference_ratios,
     sample_grid,
     speed_limit,
     speed_limit_within,
@@ -345,6 +346,8 @@ def test_a_short_dragon_matches_a_dense_independent_search():
     shared, here, there = np.intersect1d(times, fine.times, return_indices=True)
     assert shared.size == fine.times.size  # the fine scan lies inside the zoom here
     np.testing.assert_allclose(ratios[:, here], fine.speed[:9, there], rtol=0, atol=1e-12)
+    _, independent = reference_ratios(curve, links, times)  # the numpy chain's own speeds
+    np.testing.assert_allclose(ratios, np.abs(independent[:9]), rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("middle_step", [0.1, 0.07])
