@@ -160,8 +160,15 @@ class DesignNLP:
         return np.array([rho_bar, *(n.time for n in nears)], float)
 
     def design(self, x: np.ndarray) -> np.ndarray:
-        """d = (theta_E, theta_X, k) from a decision vector."""
-        return np.asarray(x, float).ravel()[:3].copy()
+        """d = (theta_E, theta_X, k) from a decision vector, within the design's bounds.
+
+        Ipopt can end a rounding-sized step beyond a bound it is held at (an exit
+        angle 3e-11 rad above theta_max, with no bound relaxation and the final
+        point honouring the original bounds), and the curve is refused outside the
+        disc: such a design is put back on its bound.
+        """
+        lbx, ubx = self.bounds()[:2]
+        return np.clip(np.asarray(x, float).ravel()[:3], lbx[:3], ubx[:3])
 
     def block_values(self, x: np.ndarray, index: int) -> dict:
         """The named values of block ``index`` (u, w, a, t or u, angle, offset)."""
