@@ -108,6 +108,8 @@ _STALLED_TRACE = 1e-13
 double root (10,000 more steps would move it by less than 1e-9 m): the chain fails there."""
 _ROOT_TOL = 1e-12  # m, accepted |f - d| at a handle
 _NEWTON_STEP_TOL = 1e-12  # m: a Newton step this small ends the iteration (quadratic rate)
+_PREDICTED_RESIDUAL = 1e-13
+"""m: Newton's method also ends when the residual after its step is bounded by this."""
 
 
 @dataclass(frozen=True)
@@ -439,7 +441,12 @@ def _next_handle(
             f, slope, _, theta = _distance_and_slope(curve, w, px, py, theta)
         step = (d - f) / slope
         w = w + step
-        if (np.abs(step) <= _NEWTON_STEP_TOL).all():
+        # Taylor with |f''| <= bound: |f(w) - d| <= bound step^2 / 2 after this step, so
+        # once that is far below _ROOT_TOL another step would only confirm it (the
+        # evaluation below checks the residual either way)
+        if (np.abs(step) <= _NEWTON_STEP_TOL).all() or (
+            bound * step * step <= 2 * _PREDICTED_RESIDUAL
+        ).all():
             break
     f, _, sample, _ = _distance_and_slope(curve, w, px, py, theta)
     if not ((np.abs(f - d) <= _ROOT_TOL).all() and (w >= lo).all()):
