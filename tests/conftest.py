@@ -32,6 +32,39 @@ SMALL_RUNS: dict[str, list[str]] = {
 """CLI options of one small, non-default run of every task (each a few seconds)."""
 
 
+HEAVIEST_FIRST = (
+    "test_turnaround_design.py",
+    "test_design_independent.py",
+    "test_docs.py",
+    "test_viewer.py",
+    "test_min_pitch.py",
+    "test_scenario_files.py",
+    "test_notebooks.py",
+    "test_study.py",
+    "test_certificate.py",
+    "test_site_offline.py",
+    "test_soak.py",
+    "test_termination.py",
+    "test_speed_limit.py",
+    "test_cli.py",
+    "test_writers.py",
+)
+"""Test files that take longest (full suite, then fast tier), longest first; the rest follow."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Run the longest test files first, each file's tests in their order.
+
+    pytest-xdist (``--dist loadfile --no-loadscope-reorder``, pyproject.toml)
+    hands whole files to the workers in this order, as each worker becomes
+    free: a long file handed out last would keep one worker busy while the
+    other waits. Its own default order (most tests first) put the design
+    tests, few and long, near the end.
+    """
+    rank = {name: k for k, name in enumerate(HEAVIEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable
+
+
 @pytest.fixture
 def small_dragon() -> Dragon:
     return SMALL_DRAGON

@@ -52,10 +52,31 @@ def test_the_benchmark_compares_with_another_revision_in_turns(capsys):
     assert "task1: build NLP + solve + speeds (224 x 301)" in in_process  # not compared
 
 
-def test_the_yardstick_writes_the_independent_solution(tmp_path):
-    """The plain script fills result1.xlsx with the reference solver's numbers, by hand."""
-    plain_q1.main(tmp_path, seconds=5)  # the benchmark fills all 301 seconds
-    book = openpyxl.load_workbook(tmp_path / "result1.xlsx", read_only=True)
+def _small_template(path: Path) -> Path:
+    """A workbook with result1.xlsx's two sheets and nothing else (loads in milliseconds)."""
+    book = openpyxl.Workbook()
+    book.active.title = "位置"
+    book.create_sheet("速度")
+    book.save(path)
+    return path
+
+
+@pytest.mark.parametrize(
+    "small",
+    [True, pytest.param(False, marks=pytest.mark.slow)],
+    ids=["small-template", "contest-template"],
+)
+def test_the_yardstick_writes_the_independent_solution(tmp_path, small):
+    """The plain script fills result1.xlsx with the reference solver's numbers, by hand.
+
+    The contest's template takes openpyxl seconds to load and save; the fast tier
+    fills a small one with the same sheets.
+    """
+    template = _small_template(tmp_path / "template.xlsx") if small else None
+    out = tmp_path / "out"
+    out.mkdir()
+    plain_q1.main(out, seconds=5, template=template)  # the benchmark fills all 301 seconds
+    book = openpyxl.load_workbook(out / "result1.xlsx", read_only=True)
     rows = book["位置"].iter_rows(min_row=2, max_row=2, min_col=2, max_col=6, values_only=True)
     head = next(rows)
     theta = reference.spiral_chain(

@@ -102,7 +102,12 @@ def motion_data(x: np.ndarray, y: np.ndarray, speed: np.ndarray) -> dict[str, np
     return {POSITION_SHEET: position, SPEED_SHEET: speed}
 
 
-@pytest.fixture(scope="module", params=["result1.xlsx", "result4.xlsx", "result2.xlsx"])
+@pytest.fixture(
+    scope="module",
+    # result1's template (449 x 302 styled cells) takes openpyxl seconds to load twice; its
+    # writer is result4's (the same sheets, 201 columns), which the fast tier keeps
+    params=[pytest.param("result1.xlsx", marks=pytest.mark.slow), "result4.xlsx", "result2.xlsx"],
+)
 def written(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Written:
     name = request.param
     tmp_path = tmp_path_factory.mktemp(name.removesuffix(".xlsx"))
