@@ -143,8 +143,8 @@ TASKS: tuple[Task, ...] = (
         "with no two benches touching at any moment of the approach. Sweeps the pitch (each "
         "certified by an exact rectangle test), solves a grazing NLP with the pitch as a "
         "variable, and confirms it by certificates at the answer +- 1e-6 m and by an "
-        "independent bisection (--no-bisect skips it). Writes q3.json, q3_pitch_sweep.png, "
-        "q3_contact.png and q3_approach.png.",
+        "independent search on the certificate alone (--no-bisect skips it). Writes q3.json, "
+        "q3_pitch_sweep.png, q3_contact.png and q3_approach.png.",
         CoilingScenario,
         PitchSearch,
         unused=("pitch",),

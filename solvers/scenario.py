@@ -241,7 +241,7 @@ class CoilingScenario(_ScenarioBase):
         default :class:`PitchSearch`) gives the disc and the sweep.
 
         The certificates at the answer +- 1e-6 m always run; ``verify`` (and
-        ``search.bisect``) adds the independent bisection of the pitch by the
+        ``search.bisect``) adds the independent search of the pitch by the
         certificate alone, without which the result is marked unverified.
         ``workers`` processes sweep the pitches (default: up to 2; 1 inside a
         study's own worker processes).
@@ -504,7 +504,7 @@ class PitchSearch:
     bisect: bool = field(
         default=True,
         metadata=spec(
-            "also bisect the pitch by the certificate alone, an independent check (~20 s)",
+            "also search the pitch by the certificate alone, an independent check (~3 s)",
             kind=bool,
         ),
     )

@@ -1,4 +1,4 @@
-"""Task 3: the grazing NLP's smallest pitch against an independent bisection on the certificate."""
+"""Task 3: the grazing NLP's smallest pitch against an independent search on the certificate."""
 
 from __future__ import annotations
 
@@ -12,16 +12,18 @@ from formulation.dragon import Dragon
 from solvers.independent import rectangles, reference
 from solvers.tasks.min_pitch import (
     AGREEMENT_TOL,
+    BISECTION_TOL,
     Approach,
-    _foreseeable,
+    BracketState,
     _shares,
     approach_end,
-    bisect_pitch,
-    bisection_midpoints,
+    bracket_pitch,
+    bracket_trials,
     examine,
     examine_many,
     feasible_islands,
     min_pitch,
+    smallest_pitch_estimate,
 )
 
 DRAGON = Dragon()
@@ -109,25 +111,68 @@ def test_bad_radius():
         min_pitch(pitches=(0.44, 0.46), radius=-1.0)
 
 
-def test_foreseen_midpoints_are_the_bisections():
-    """With the threshold where guessed, the bisection visits exactly the foreseen pitches;
-    with another one, the foreseen ones are a prefix (the rest is certified on demand)."""
-    for threshold, guess in ((0.4503374, 0.4503374), (0.4531, 0.4503374)):
-        visited = []
+def _searched(threshold: float, miss, sweep: list[Approach], first: int):
+    """bracket_pitch on fake certificates: free above ``threshold``, nearest miss ``miss(p)``."""
+    rounds: list[list[float]] = []
 
-        def check(pitch, threshold=threshold, visited=visited):
-            visited.append(pitch)
-            return fake(pitch, pitch > threshold)
+    def examine_pitches(pitches: list[float]) -> list[Approach]:
+        rounds.append(list(pitches))
+        return [fake(p, p > threshold, miss(p) if p > threshold else 0.0) for p in pitches]
 
-        bracket = bisect_pitch(0.45, 0.46, check)
-        assert bracket[0] < threshold <= bracket[1]
-        foreseen = bisection_midpoints(0.45, 0.46, guess)
-        if threshold == guess:
-            assert visited == foreseen
-        else:
-            pairs = zip(visited, foreseen, strict=False)
-            common = next(k for k, (a, b) in enumerate(pairs) if a != b)
-            assert 0 < common < len(foreseen)
+    bracket, visited = bracket_pitch(BracketState.of_sweep(sweep, first), examine_pitches)
+    assert [a.pitch for a in visited] == [p for r in rounds for p in r]
+    return bracket, rounds
+
+
+def _sweep(threshold: float, miss, pitches=(0.44, 0.45, 0.46, 0.47, 0.48)) -> list[Approach]:
+    return [fake(p, p > threshold, miss(p) if p > threshold else 0.0) for p in pitches]
+
+
+@pytest.mark.parametrize(
+    ("threshold", "miss", "most_rounds"),
+    [
+        # the contest's law: the nearest miss grows by about 1 m per m of pitch
+        (0.4503374, lambda p: p - 0.4503374, 2),
+        # curved: the parabola through three free pitches finds it in a few rounds
+        (0.4531, lambda p: 0.8 * (p - 0.4531) + 40 * (p - 0.4531) ** 2, 6),
+        # no longer smooth at the threshold, or misleading: the nearest miss does not say
+        # where the contact starts; the bisection steps bound the rounds (three per halving)
+        (0.4599, lambda p: math.sqrt(p - 0.4599), 45),
+        (0.4501, lambda p: (p - 0.4501) ** 2, 45),
+        (0.4517, lambda p: 0.01, 45),
+        (0.4501, lambda p: 0.3 - p, 45),
+    ],
+)
+def test_the_search_brackets_the_threshold_by_the_answers_alone(threshold, miss, most_rounds):
+    """Whatever the nearest misses do, the bracket holds the threshold and is within the
+    tolerance; when they grow about linearly (the contest) it takes one or two rounds."""
+    bracket, rounds = _searched(threshold, miss, _sweep(threshold, miss), 2)
+    assert bracket[0] < threshold < bracket[1]
+    assert bracket[1] - bracket[0] <= BISECTION_TOL
+    assert len(rounds) <= most_rounds
+    assert all(0.45 < p < 0.46 for r in rounds for p in r)
+
+
+def test_the_first_round_is_foreseen_from_the_sweep_alone():
+    """The search's first round is bracket_trials of the sweep's state (a worker certifies
+    it while the NLP is solved); with one free pitch in the sweep it is a bisection step."""
+    miss = lambda p: p - 0.4503374  # noqa: E731
+    sweep = _sweep(0.4503374, miss)
+    _, rounds = _searched(0.4503374, miss, sweep, 2)
+    assert rounds[0] == bracket_trials(BracketState.of_sweep(sweep, 2))
+    assert len(rounds[0]) == 2 and rounds[0][0] < 0.4503374 < rounds[0][1]
+    assert bracket_trials(BracketState.of_sweep(sweep[:3], 2)) == [0.455]
+
+
+def test_a_free_pitch_below_a_touching_one_ends_the_bracket_there():
+    """Taken in the order of their pitches, as one at a time would be: the free lower trial
+    ends the bracket, and the touching one above it is then outside."""
+    state = BracketState(0.45, 0.46, ((0.46, 0.01), (0.47, 0.02)))
+    after = state.after([fake(0.455, False), fake(0.452, True, 0.002)])
+    assert (after.low, after.high) == (0.45, 0.452)
+    assert after.misses == ((0.452, 0.002), (0.46, 0.01), (0.47, 0.02))
+    assert after.estimate == pytest.approx(0.45)  # the line through the two it had
+    assert after.widths == (pytest.approx(0.01),)
 
 
 def test_shares_balance_the_estimated_costs():
@@ -148,14 +193,15 @@ def test_pitches_examined_together_are_examined_one_by_one(small_dragon):
         assert approach.certificate.closest == alone.certificate.closest
 
 
-def test_the_first_midpoints_are_foreseen_from_the_sweep():
-    """Nearest misses growing linearly from 0.4503374 m: the bisection's first midpoints,
-    those far from the extrapolated answer, are foreseen; none without two free pitches."""
-    answer = 0.4503374
-    sweep = [fake(0.44, False), fake(0.45, False)]
-    sweep += [fake(p, True, p - answer) for p in (0.46, 0.47)]
-    foreseen = _foreseeable(sweep, 2)
-    visited = bisection_midpoints(0.45, 0.46, answer)
-    assert 3 <= len(foreseen) < len(visited)
-    assert foreseen == visited[: len(foreseen)]
-    assert _foreseeable(sweep[:3], 2) == []
+def test_the_estimate_is_the_parabola_and_its_error_the_line_s_distance():
+    """g = (p - 0.45)(p + 1) at three pitches: the parabola's root is 0.45 (to rounding),
+    the line through the two smallest reaches zero where a hand calculation says."""
+    misses = [(p, (p - 0.45) * (p + 1)) for p in (0.46, 0.47, 0.5)]
+    guess, error = smallest_pitch_estimate(misses)
+    (p1, g1), (p2, g2) = misses[:2]
+    line = p1 - g1 * (p2 - p1) / (g2 - g1)
+    assert guess == pytest.approx(0.45, abs=1e-15)
+    assert error == pytest.approx(abs(line - 0.45), rel=1e-9)
+    assert smallest_pitch_estimate(misses[:2]) == (pytest.approx(line, abs=1e-15), None)
+    assert smallest_pitch_estimate(misses[:1]) == (None, None)
+    assert smallest_pitch_estimate([(0.46, 0.02), (0.47, 0.01)]) == (None, None)  # falling

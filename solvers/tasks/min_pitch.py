@@ -14,19 +14,18 @@ Three methods, each checking the others:
   variable: at the smallest feasible pitch the binding pair's gap has a
   minimum of exactly zero in time (or reaches zero as the approach ends);
 * the certificate at p* + 1e-6 m (no contact) and p* - 1e-6 m (contact), and,
-  on request (``bisect=True``, always in the tests), an **independent
-  bisection** on the pitch with the certificate alone.
+  on request (``bisect=True``, always in the tests), an **independent search**
+  on the pitch with the certificate alone (:func:`bracket_pitch`): secant steps
+  on the nearest miss, safeguarded by bisection, narrow the sweep's bracket to
+  5e-7 m without the NLP.
 
 The certificates of different pitches are independent, so they are computed
 together (:func:`solvers.independent.certificate.certify_many`, which shares
 the reference solver's calls among them) and shared between this process and
-``workers - 1`` worker processes. The bisection's pitches are computed in
-advance, with the certificates at p* +- 1e-6 m: those it visits if the NLP is
-right (:func:`bisection_midpoints`), and, while the NLP is solved, the first
-ones, foreseeable from the sweep alone (:func:`_foreseeable`). That decides
-only what is computed when: the bisection then runs on the certificates'
-answers alone, and a pitch it visits that was not foreseen is certified when it
-is reached, so its bracket is the one of a bisection from scratch.
+``workers - 1`` worker processes. The search's first round depends on the sweep
+alone, so a worker certifies it while the NLP is solved; the certificates at
+p* +- 1e-6 m go with its next round. That decides only what is computed when:
+the search runs on the certificates' answers alone.
 """
 
 from __future__ import annotations
@@ -56,9 +55,11 @@ from solvers.tasks.termination import candidate_pairs, witness
 PITCH_TOL = 1e-6
 """Certificates at answer +- this (m) must say feasible / infeasible."""
 BISECTION_TOL = 5e-7
-"""Width (m) the independent bisection narrows its bracket to."""
+"""Width (m) the independent search narrows its bracket to."""
+MAX_BRACKET_ROUNDS = 64
+"""Rounds of the independent search before it gives up (a bisection alone needs 15)."""
 AGREEMENT_TOL = 1e-6
-"""Largest accepted |p_NLP - p_bisection| (m)."""
+"""Largest accepted distance (m) of the NLP's pitch from the independent search's bracket."""
 
 WORKERS = min(2, os.cpu_count() or 1)
 """Processes (this one included) that certify pitches: the certificates of different
@@ -99,6 +100,7 @@ class MinPitch:
     head_polar_angle: float
     at_end: bool
     bisection: tuple[float, float] | None
+    search: tuple[Approach, ...]
     above: Approach
     below: Approach
     sweep: list[Approach]
@@ -323,52 +325,136 @@ def feasible_islands(results: list[Approach]) -> tuple[int, list[tuple[float, fl
     return first, islands
 
 
-def bisect_pitch(
-    low: float, high: float, examine_pitch: Callable[[float], Approach], tol: float = BISECTION_TOL
-) -> tuple[float, float]:
-    """Narrow [low (contact), high (no contact)] to ``tol`` with the certificate alone."""
-    while high - low > tol:
-        middle = 0.5 * (low + high)
-        if examine_pitch(middle).feasible:
-            high = middle
-        else:
-            low = middle
-    return low, high
+@dataclass(frozen=True)
+class BracketState:
+    """Where the independent search for the smallest pitch stands (:func:`bracket_pitch`).
 
-
-def bisection_midpoints(
-    low: float, high: float, guess: float, tol: float = BISECTION_TOL
-) -> list[float]:
-    """The pitches :func:`bisect_pitch` examines if exactly those above ``guess`` are feasible."""
-    visited = []
-    while high - low > tol:
-        middle = 0.5 * (low + high)
-        visited.append(middle)
-        if middle > guess:
-            high = middle
-        else:
-            low = middle
-    return visited
-
-
-def _foreseeable(results: list[Approach], first: int) -> list[float]:
-    """The bisection's pitches that do not depend on where in its bracket the answer is.
-
-    The sweep's nearest misses grow about linearly with the pitch: extrapolated
-    from the first two free pitches they give the answer to far better than a
-    sixty-fourth of the bracket, so :func:`bisect_pitch` visits the midpoints
-    farther than that from it. (A wrong guess only wastes work: the bisection
-    uses only the certificates' answers.)
+    ``low`` touches, ``high`` is free, ``misses`` are the (pitch, nearest miss) of the
+    three smallest free pitches known (from ``high`` up, by pitch); ``estimate`` is
+    the previous round's estimate of the smallest pitch, ``widths`` the bracket's
+    widths before the previous two rounds, oldest first.
     """
-    if first + 1 >= len(results):
-        return []
-    (p1, g1), (p2, g2) = ((r.pitch, r.smallest_gap) for r in results[first : first + 2])
-    low, high = results[first - 1].pitch, p1
+
+    low: float
+    high: float
+    misses: tuple[tuple[float, float], ...]
+    estimate: float | None = None
+    widths: tuple[float, ...] = ()
+
+    @staticmethod
+    def of_sweep(results: list[Approach], first: int) -> BracketState:
+        """The sweep's bracket: its last contact below ``first``, the free run from there."""
+        free = tuple((r.pitch, r.smallest_gap) for r in results[first : first + 3])
+        return BracketState(results[first - 1].pitch, results[first].pitch, free)
+
+    def after(self, approaches: list[Approach]) -> BracketState:
+        """The bracket once ``approaches`` (pitches inside it) are certified.
+
+        They are taken in the order of their pitches, as one at a time would be: a
+        free pitch ends the bracket there, and those above it are then outside.
+        """
+        low, high, misses = self.low, self.high, list(self.misses)
+        for approach in sorted(approaches, key=lambda a: a.pitch):
+            if not low < approach.pitch < high:
+                continue
+            if approach.feasible:
+                high = approach.pitch
+                misses.append((approach.pitch, approach.smallest_gap))
+            else:
+                low = approach.pitch
+        misses = sorted(m for m in misses if m[0] >= high)[:3]
+        widths = (*self.widths[-1:], self.high - self.low)
+        return BracketState(
+            low, high, tuple(misses), smallest_pitch_estimate(self.misses)[0], widths
+        )
+
+
+def smallest_pitch_estimate(
+    misses: Sequence[tuple[float, float]],
+) -> tuple[float | None, float | None]:
+    """Where the nearest miss reaches zero, from (pitch, nearest miss) of free pitches.
+
+    The parabola through the three smallest, and the size of its difference from
+    the line through the two smallest (an estimate of the line's error, larger
+    than the parabola's); the line alone (and None) with two. (None, None) without
+    two nearest misses growing with the pitch.
+    """
+    if len(misses) < 2:
+        return None, None
+    (p1, g1), (p2, g2) = misses[:2]
     if not g2 > g1 > 0.0:
-        return []
-    guess = p1 - g1 * (p2 - p1) / (g2 - g1)
-    margin = (high - low) / 64
-    return [m for m in bisection_midpoints(low, high, guess) if abs(m - guess) > margin]
+        return None, None
+    slope = (g2 - g1) / (p2 - p1)
+    line = p1 - g1 / slope
+    if len(misses) < 3:
+        return line, None
+    p3, g3 = misses[2]
+    bend = ((g3 - g2) / (p3 - p2) - slope) / (p3 - p1)
+    # g1 + slope x + bend x (x - (p2 - p1)) = 0 in x = p - p1; the root nearest x = 0, in
+    # the form that does not cancel (the other root is far when the parabola is nearly a line)
+    b = slope + bend * (p1 - p2)
+    disc = b * b - 4 * bend * g1
+    if disc < 0.0 or b <= 0.0:
+        return line, None
+    parabola = p1 - 2 * g1 / (b + math.sqrt(disc))
+    return parabola, abs(parabola - line)
+
+
+def bracket_trials(state: BracketState, tol: float = BISECTION_TOL) -> list[float]:
+    """The pitches the next round of :func:`bracket_pitch` certifies (side by side).
+
+    Two pitches around the estimate of the smallest pitch
+    (:func:`smallest_pitch_estimate`): ``margin`` below it, four times the
+    estimate's error (the parabola's distance from the line, or without a
+    parabola the change since the previous round), at least ``tol / 10``; with
+    neither, a sixty-fourth of the bracket. Above it by as much, or, once the
+    margin is small, by what keeps the pair within 0.9 ``tol``: a free pitch
+    costs the certificate about 1/sqrt(its nearest miss), so it is placed no
+    nearer than it must be. Those outside the bracket are left out; the
+    midpoint instead (a bisection step) if none is left, when there is no
+    estimate inside the bracket, or when the last two rounds did not halve it.
+    """
+    low, high = state.low, state.high
+    middle = [0.5 * (low + high)]
+    guess, error = smallest_pitch_estimate(state.misses)
+    stalled = len(state.widths) == 2 and high - low > 0.5 * state.widths[0]
+    if guess is None or not low < guess < high or stalled:
+        return middle
+    if error is None:
+        error = (high - low) / 16 if state.estimate is None else 4 * abs(guess - state.estimate)
+    margin = max(tol / 10, error)
+    above = max(margin, 0.9 * tol - margin)
+    return [p for p in (guess - margin, guess + above) if low < p < high] or middle
+
+
+def bracket_pitch(
+    state: BracketState,
+    examine_pitches: Callable[[list[float]], list[Approach]],
+    tol: float = BISECTION_TOL,
+) -> tuple[tuple[float, float], list[Approach]]:
+    """Narrow ``[state.low`` (contact), ``state.high`` (no contact)] to ``tol`` with the
+    certificate alone; returns the bracket and the approaches it certified, in order.
+
+    Above the smallest pitch the certificate's nearest miss grows about linearly
+    with the pitch (by about 1 m per m on the contest), so the secant through the
+    two smallest free pitches estimates where it reaches zero. Each round
+    certifies the pitches of :func:`bracket_trials` (``examine_pitches``, side by
+    side) and keeps the narrower bracket they prove. The estimates only choose
+    where to look: low touches and high is free at every step, whatever the
+    nearest misses do, and when two rounds have not halved the bracket the next is
+    a bisection step, so it at least halves every three rounds.
+    """
+    visited: list[Approach] = []
+    for _ in range(MAX_BRACKET_ROUNDS):
+        if state.high - state.low <= tol:
+            return (state.low, state.high), visited
+        found = examine_pitches(bracket_trials(state, tol))
+        visited += found
+        state = state.after(found)
+    raise MinPitchError(
+        f"min pitch: the independent search left [{state.low:.9f}, {state.high:.9f}] m "
+        f"wider than {tol:.1e} m after {MAX_BRACKET_ROUNDS} rounds"
+    )
 
 
 def _cost(pitch: float, guess: float) -> float:
@@ -394,8 +480,9 @@ def min_pitch(
     """The smallest pitch of the feasible range that reaches the top of ``pitches``.
 
     The NLP's answer is always confirmed by certificates at +- ``PITCH_TOL``;
-    with ``bisect`` it is also compared with an independent bisection of the
-    sweep's bracket by the certificate alone (~15 more certificates). The
+    with ``bisect`` it is also compared with an independent search in the
+    sweep's bracket by the certificate alone (:func:`bracket_pitch`, about four
+    more certificates on the contest). The
     certificates are shared among ``workers`` processes, this one included
     (see :func:`certifying_pool`); 1 runs all in this process.
 
@@ -405,7 +492,7 @@ def min_pitch(
         Bad radius, or a pitch range without a feasible pitch (or without an
         infeasible one below it).
     MinPitchError
-        If the NLP, the bisection and the certificates disagree.
+        If the NLP, the independent search and the certificates disagree.
     """
     clock: dict[str, float] = {}
     started = time.perf_counter()
@@ -421,8 +508,10 @@ def min_pitch(
         clock["sweep"] = time.perf_counter() - started
 
         started = time.perf_counter()
-        # while the NLP is solved, a worker certifies the bisection's first pitches
-        early = _foreseeable(results, first) if bisect and pool is not None else []
+        state = BracketState.of_sweep(results, first)
+        # while the NLP is solved, a worker certifies the independent search's first round,
+        # which the sweep alone decides
+        early = bracket_trials(state) if bisect and pool is not None else []
         ahead = (
             examine_later(early, radius, start_turn, head_speed, dragon, pool) if early else None
         )
@@ -430,25 +519,26 @@ def min_pitch(
         clock["grazing NLP"] = time.perf_counter() - started
 
         started = time.perf_counter()
-        low, high = results[first - 1].pitch, results[first].pitch
         checks = [grazing["pitch"] + PITCH_TOL, grazing["pitch"] - PITCH_TOL]
-        if bisect:
-            checks += bisection_midpoints(low, high, grazing["pitch"])
-        rest = [p for p in checks if p not in early]
-        costs = [_cost(p, grazing["pitch"]) for p in rest]
-        busy = sum(_cost(p, grazing["pitch"]) for p in early) - clock["grazing NLP"]
-        certified = {a.pitch: a for a in examined(rest, costs=costs, busy=max(busy, 0.0))}
-        if ahead is not None:
-            certified.update((a.pitch, a) for a in ahead())
+        certified = {} if ahead is None else {a.pitch: a for a in ahead()}
+        waiting = list(checks)
 
-        def check(pitch: float) -> Approach:
-            if pitch not in certified:  # not foreseen: the NLP's pitch is not the bisection's
-                certified[pitch] = examined([pitch])[0]
-            return certified[pitch]
+        def examine_pitches(chosen: list[float]) -> list[Approach]:
+            missing = [p for p in chosen if p not in certified]
+            if missing or not chosen:  # the checks go with the first round to certify
+                missing += [p for p in waiting if p not in certified]
+                waiting.clear()
+            if missing:
+                costs = [_cost(p, grazing["pitch"]) for p in missing]
+                certified.update((a.pitch, a) for a in examined(missing, costs=costs))
+            return [certified[p] for p in chosen]
 
-        bracket = bisect_pitch(low, high, check) if bisect else None
+        bracket, search = bracket_pitch(state, examine_pitches) if bisect else (None, [])
+        examine_pitches([])  # the checks, if the search certified nothing itself
         above, below = certified[checks[0]], certified[checks[1]]
-    clock["certificates" + (" and bisection" if bisect else "")] = time.perf_counter() - started
+    clock["certificates" + (" and independent search" if bisect else "")] = (
+        time.perf_counter() - started
+    )
     result = MinPitch(
         pitch=grazing["pitch"],
         t=grazing["t"],
@@ -457,6 +547,7 @@ def min_pitch(
         head_polar_angle=grazing["head_polar_angle"],
         at_end=grazing["at_end"],
         bisection=bracket,
+        search=tuple(search),
         above=above,
         below=below,
         sweep=results,
@@ -536,7 +627,7 @@ def _confirm(result: MinPitch) -> None:
     low, high = result.bisection or (-np.inf, np.inf)
     if not low - AGREEMENT_TOL <= result.pitch <= high + AGREEMENT_TOL:
         problems.append(
-            f"the NLP's pitch {result.pitch:.9f} m is outside the bisection's bracket "
+            f"the NLP's pitch {result.pitch:.9f} m is outside the independent search's bracket "
             f"[{low:.9f}, {high:.9f}] m by more than {AGREEMENT_TOL:.0e} m"
         )
     if not result.above.feasible:
