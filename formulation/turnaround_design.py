@@ -78,6 +78,10 @@ def joint_parameter(q: ca.SX, joint: str) -> ca.SX:
     return -design_length(q)
 
 
+ROUNDING_BEYOND_BOUND = 1e-9
+"""Largest relative step beyond a bound that :meth:`DesignNLP.design` takes for rounding."""
+
+
 @dataclass(frozen=True)
 class PeakMoment:
     """A local maximum of handle ``handle``'s speed ratio: smooth, or at a joint crossing.
@@ -165,10 +169,18 @@ class DesignNLP:
         Ipopt can end a rounding-sized step beyond a bound it is held at (an exit
         angle 3e-11 rad above theta_max, with no bound relaxation and the final
         point honouring the original bounds), and the curve is refused outside the
-        disc: such a design is put back on its bound.
+        disc: such a design is put back on its bound. A larger violation is not
+        rounding and raises ``ValueError``.
         """
-        lbx, ubx = self.bounds()[:2]
-        return np.clip(np.asarray(x, float).ravel()[:3], lbx[:3], ubx[:3])
+        lbx, ubx = (b[:3] for b in self.bounds()[:2])
+        design = np.asarray(x, float).ravel()[:3]
+        beyond = np.maximum(lbx - design, design - ubx) / (1.0 + np.abs(design))
+        if not np.all(beyond <= ROUNDING_BEYOND_BOUND):
+            raise ValueError(
+                f"design {design.tolist()} lies beyond its bounds [{lbx.tolist()}, "
+                f"{ubx.tolist()}] by more than rounding ({ROUNDING_BEYOND_BOUND:g} relative)"
+            )
+        return np.clip(design, lbx, ubx)
 
     def block_values(self, x: np.ndarray, index: int) -> dict:
         """The named values of block ``index`` (u, w, a, t or u, angle, offset)."""

@@ -56,10 +56,10 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Run the longest test files first, each file's tests in their order.
 
     pytest-xdist (``--dist loadfile --no-loadscope-reorder``, pyproject.toml)
-    hands whole files to the workers in this order, as each worker becomes
-    free: a long file handed out last would keep one worker busy while the
-    other waits. Its own default order (most tests first) put the design
-    tests, few and long, near the end.
+    hands whole files to the workers in this order: two to each at the start,
+    then one more to each worker that runs low. A long file handed out last
+    would keep one worker busy while the other waits. Its own default order
+    (most tests first) put the design tests, few and long, near the end.
     """
     rank = {name: k for k, name in enumerate(HEAVIEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable

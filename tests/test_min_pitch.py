@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from types import SimpleNamespace
 
 import numpy as np
@@ -42,7 +43,7 @@ def gaps_at(pitch: float, t: float, start_turn: float = 16.0) -> np.ndarray:
 
 def check(found, radius: float) -> None:
     low, high = found.bisection
-    assert high - low <= 1e-6
+    assert high - low <= BISECTION_TOL
     assert low - AGREEMENT_TOL <= found.pitch <= high + AGREEMENT_TOL
     assert found.above.feasible and not found.below.feasible
     assert found.above.certificate.min_gap_bound > 0
@@ -141,6 +142,10 @@ def _sweep(threshold: float, miss, pitches=(0.44, 0.45, 0.46, 0.47, 0.48)) -> li
         (0.4501, lambda p: (p - 0.4501) ** 2, 45),
         (0.4517, lambda p: 0.01, 45),
         (0.4501, lambda p: 0.3 - p, 45),
+        # estimates inside the bracket that are wrong: a line aiming at 0.4501, or one
+        # that lies, with a kink, about where the curve bends
+        (0.4531, lambda p: 2 * (p - 0.4501), 45),
+        (0.4531, lambda p: max(p - 0.4541, 0.3 * (p - 0.4531) ** 2), 45),
     ],
 )
 def test_the_search_brackets_the_threshold_by_the_answers_alone(threshold, miss, most_rounds):
@@ -153,26 +158,33 @@ def test_the_search_brackets_the_threshold_by_the_answers_alone(threshold, miss,
     assert all(0.45 < p < 0.46 for r in rounds for p in r)
 
 
-def test_the_first_round_is_foreseen_from_the_sweep_alone():
-    """The search's first round is bracket_trials of the sweep's state (a worker certifies
-    it while the NLP is solved); with one free pitch in the sweep it is a bisection step."""
+def test_the_first_round_is_the_sweep_s_estimate_and_a_lone_free_pitch_bisects():
+    """With the contest's law the first round brackets the threshold around the parabola
+    through the sweep's three free pitches, whose root is the threshold (a line: exact);
+    with one free pitch in the sweep there is no estimate, and it bisects."""
     miss = lambda p: p - 0.4503374  # noqa: E731
     sweep = _sweep(0.4503374, miss)
     _, rounds = _searched(0.4503374, miss, sweep, 2)
-    assert rounds[0] == bracket_trials(BracketState.of_sweep(sweep, 2))
-    assert len(rounds[0]) == 2 and rounds[0][0] < 0.4503374 < rounds[0][1]
+    low, high = rounds[0]
+    assert low < 0.4503374 < high and high - low <= 0.9 * BISECTION_TOL + 1e-15
+    assert len(rounds) == 1
     assert bracket_trials(BracketState.of_sweep(sweep[:3], 2)) == [0.455]
 
 
-def test_a_free_pitch_below_a_touching_one_ends_the_bracket_there():
-    """Taken in the order of their pitches, as one at a time would be: the free lower trial
-    ends the bracket, and the touching one above it is then outside."""
+def test_an_island_inside_the_bracket_drops_out():
+    """The answer is where the free run reaching the top starts: a free pitch below a
+    proven contact is an island, so the bracket is the contact and the free pitch above."""
     state = BracketState(0.45, 0.46, ((0.46, 0.01), (0.47, 0.02)))
     after = state.after([fake(0.455, False), fake(0.452, True, 0.002)])
-    assert (after.low, after.high) == (0.45, 0.452)
-    assert after.misses == ((0.452, 0.002), (0.46, 0.01), (0.47, 0.02))
+    assert (after.low, after.high) == (0.455, 0.46)
+    assert after.misses == ((0.46, 0.01), (0.47, 0.02))
     assert after.estimate == pytest.approx(0.45)  # the line through the two it had
     assert after.widths == (pytest.approx(0.01),)
+    after = state.after([fake(0.452, True, 0.002), fake(0.457, True, 0.007)])
+    assert (after.low, after.high) == (0.45, 0.452)
+    assert after.misses == ((0.452, 0.002), (0.457, 0.007), (0.46, 0.01))
+    outside = state.after([fake(0.44, True, 0.1), fake(0.47, False)])  # ignored
+    assert (outside.low, outside.high, outside.misses) == (0.45, 0.46, state.misses)
 
 
 def test_shares_balance_the_estimated_costs():
@@ -198,10 +210,64 @@ def test_the_estimate_is_the_parabola_and_its_error_the_line_s_distance():
     the line through the two smallest reaches zero where a hand calculation says."""
     misses = [(p, (p - 0.45) * (p + 1)) for p in (0.46, 0.47, 0.5)]
     guess, error = smallest_pitch_estimate(misses)
-    (p1, g1), (p2, g2) = misses[:2]
-    line = p1 - g1 * (p2 - p1) / (g2 - g1)
+    line = 0.46 - 0.0146 / 1.48  # g = 0.0146 and 0.0294 at 0.46 and 0.47: slope 1.48
     assert guess == pytest.approx(0.45, abs=1e-15)
-    assert error == pytest.approx(abs(line - 0.45), rel=1e-9)
+    assert error == pytest.approx(line - 0.45, rel=1e-9)
     assert smallest_pitch_estimate(misses[:2]) == (pytest.approx(line, abs=1e-15), None)
+    # concave: g = (p - 0.45)(1.5 - p), the root at 0.45 and not the far one at 1.5
+    concave = [(p, (p - 0.45) * (1.5 - p)) for p in (0.46, 0.47, 0.5)]
+    assert smallest_pitch_estimate(concave)[0] == pytest.approx(0.45, abs=1e-15)
     assert smallest_pitch_estimate(misses[:1]) == (None, None)
     assert smallest_pitch_estimate([(0.46, 0.02), (0.47, 0.01)]) == (None, None)  # falling
+    assert smallest_pitch_estimate([(0.46, 0.01), (0.46, 0.02)]) == (None, None)  # one pitch
+    twice = smallest_pitch_estimate([*misses[:2], (0.47, 0.0294)])  # no parabola: the line
+    assert twice == (pytest.approx(line, abs=1e-15), None)
+    nan = smallest_pitch_estimate([(0.46, 0.01), (0.47, float("nan"))])
+    assert nan == (None, None)
+
+
+@pytest.mark.parametrize(("workers", "bisect"), [(2, True), (1, True), (2, False), (1, False)])
+def test_every_pitch_is_certified_once_and_the_checks_always(monkeypatch, workers, bisect):
+    """min_pitch's orchestration with fake certificates (free above 0.4503374 m, nearest
+    miss growing 1 m per m) and a fake NLP: a worker certifies the search's first round
+    while the NLP is solved, that round is not certified again, the +-1e-6 m checks are
+    certified with the next round or alone, and nothing is certified twice."""
+    import solvers.tasks.min_pitch as task
+
+    threshold = 0.4503374
+    certified: list[float] = []
+
+    def approaches(pitches):
+        certified.extend(pitches)
+        return [fake(p, p > threshold, max(p - threshold, 0.0)) for p in pitches]
+
+    early: list[list[float]] = []
+
+    def later(pitches, *_):
+        early.append(list(pitches))
+        found = approaches(pitches)
+        return lambda: found
+
+    @contextmanager
+    def pool(n):
+        yield object() if n > 1 else None
+
+    grazing = {"pitch": threshold, "t": 216.3, "contact": None, "head_radius": 4.57}
+    grazing |= {"head_polar_angle": 63.8, "at_end": False, "nlp": {}}
+    monkeypatch.setattr(task, "certifying_pool", pool)
+    monkeypatch.setattr(task, "examine_many", lambda chosen, *_, **__: approaches(chosen))
+    monkeypatch.setattr(task, "examine_later", later)
+    monkeypatch.setattr(task, "_solve_grazing", lambda *_: grazing)
+    found = min_pitch(pitches=(0.44, 0.45, 0.46, 0.47, 0.48), bisect=bisect, workers=workers)
+    assert len(certified) == len(set(certified))  # nothing twice
+    assert found.above.pitch == threshold + 1e-6 and found.below.pitch == threshold - 1e-6
+    assert found.above.feasible and not found.below.feasible
+    searched = [a.pitch for a in found.search]
+    checks = {threshold + 1e-6, threshold - 1e-6}
+    assert set(certified) == {0.44, 0.45, 0.46, 0.47, 0.48, *searched, *checks}
+    if not bisect:
+        assert found.bisection is None and searched == [] and early == []
+        return
+    low, high = found.bisection
+    assert low < threshold < high and high - low <= BISECTION_TOL
+    assert early == ([searched[:2]] if workers > 1 else [])

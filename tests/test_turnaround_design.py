@@ -253,16 +253,20 @@ def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
 
 def test_a_design_ending_a_rounding_step_beyond_its_bound_is_put_back_on_it() -> None:
     """Ipopt ended one exit angle 3e-11 rad above theta_max (the 8-bench shortest design):
-    the design read from the decision vector keeps the bounds, and a point inside is
-    read unchanged, bit for bit."""
+    the design read from the decision vector keeps the bounds, a point inside is read
+    unchanged, bit for bit, and a violation beyond rounding is refused."""
     from formulation.turnaround_design import turnaround_design_nlp
 
     model = turnaround_design_nlp(PITCH, RADIUS, prefix_dragon(CONTEST_DRAGON, 3), (), (), "length")
     x = np.zeros(model.n_x)
-    x[:3] = THETA_MAX - 1.0, THETA_MAX + 3e-11, 20.0
+    x[:3] = THETA_MAX - 1.0, THETA_MAX + 3e-11, 10.0 + 1e-9
     assert model.design(x).tolist() == [THETA_MAX - 1.0, THETA_MAX, 10.0]
-    x[:3] = 1.0, 12.0, 0.05  # below MIN_ENTRY_THETA = 2 rad and the ratio's 0.1
+    x[:3] = 2.0 - 1e-10, 12.0, 0.1 - 1e-12  # MIN_ENTRY_THETA = 2 rad and the ratio's 0.1
     assert model.design(x).tolist() == [2.0, 12.0, 0.1]
+    x[:3] = 2.0, 12.0, 0.1
     design = model.design(x)
     design[0] = 5.0  # a copy: the decision vector is not changed through it
-    assert x[0] == 1.0
+    assert x[0] == 2.0
+    x[:3] = THETA_MAX - 1.0, THETA_MAX + 1e-6, 2.0  # beyond rounding: refused
+    with pytest.raises(ValueError, match="beyond its bounds"):
+        model.design(x)

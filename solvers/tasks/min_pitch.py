@@ -15,9 +15,9 @@ Three methods, each checking the others:
   minimum of exactly zero in time (or reaches zero as the approach ends);
 * the certificate at p* + 1e-6 m (no contact) and p* - 1e-6 m (contact), and,
   on request (``bisect=True``, always in the tests), an **independent search**
-  on the pitch with the certificate alone (:func:`bracket_pitch`): secant steps
-  on the nearest miss, safeguarded by bisection, narrow the sweep's bracket to
-  5e-7 m without the NLP.
+  on the pitch with the certificate alone (:func:`bracket_pitch`): estimates
+  of where the nearest miss reaches zero, safeguarded by bisection, narrow the
+  sweep's bracket to 5e-7 m without the NLP.
 
 The certificates of different pitches are independent, so they are computed
 together (:func:`solvers.independent.certificate.certify_many`, which shares
@@ -56,8 +56,9 @@ PITCH_TOL = 1e-6
 """Certificates at answer +- this (m) must say feasible / infeasible."""
 BISECTION_TOL = 5e-7
 """Width (m) the independent search narrows its bracket to."""
-MAX_BRACKET_ROUNDS = 64
-"""Rounds of the independent search before it gives up (a bisection alone needs 15)."""
+MAX_BRACKET_ROUNDS = 3 * 64
+"""Rounds of the independent search before it gives up: it at least halves its bracket
+every three rounds, and 64 halvings take any bracket of the sweep to BISECTION_TOL."""
 AGREEMENT_TOL = 1e-6
 """Largest accepted distance (m) of the NLP's pitch from the independent search's bracket."""
 
@@ -350,23 +351,18 @@ class BracketState:
     def after(self, approaches: list[Approach]) -> BracketState:
         """The bracket once ``approaches`` (pitches inside it) are certified.
 
-        They are taken in the order of their pitches, as one at a time would be: a
-        free pitch ends the bracket there, and those above it are then outside.
+        The answer is where the free run that reaches the top of the sweep starts
+        (:func:`feasible_islands`), so ``low`` becomes the highest contact proven
+        inside and ``high`` the smallest free pitch above it; a free pitch below a
+        contact is an island, and drops out.
         """
-        low, high, misses = self.low, self.high, list(self.misses)
-        for approach in sorted(approaches, key=lambda a: a.pitch):
-            if not low < approach.pitch < high:
-                continue
-            if approach.feasible:
-                high = approach.pitch
-                misses.append((approach.pitch, approach.smallest_gap))
-            else:
-                low = approach.pitch
-        misses = sorted(m for m in misses if m[0] >= high)[:3]
+        inside = [a for a in approaches if self.low < a.pitch < self.high]
+        low = max([self.low] + [a.pitch for a in inside if not a.feasible])
+        free = [(a.pitch, a.smallest_gap) for a in inside if a.feasible and a.pitch > low]
+        misses = sorted([*self.misses, *free])[:3]
         widths = (*self.widths[-1:], self.high - self.low)
-        return BracketState(
-            low, high, tuple(misses), smallest_pitch_estimate(self.misses)[0], widths
-        )
+        estimate = smallest_pitch_estimate(self.misses)[0]
+        return BracketState(low, misses[0][0], tuple(misses), estimate, widths)
 
 
 def smallest_pitch_estimate(
@@ -382,13 +378,15 @@ def smallest_pitch_estimate(
     if len(misses) < 2:
         return None, None
     (p1, g1), (p2, g2) = misses[:2]
-    if not g2 > g1 > 0.0:
+    if not (p2 > p1 and g2 > g1 > 0.0):
         return None, None
     slope = (g2 - g1) / (p2 - p1)
     line = p1 - g1 / slope
     if len(misses) < 3:
         return line, None
     p3, g3 = misses[2]
+    if not p3 > p2:
+        return line, None
     bend = ((g3 - g2) / (p3 - p2) - slope) / (p3 - p1)
     # g1 + slope x + bend x (x - (p2 - p1)) = 0 in x = p - p1; the root nearest x = 0, in
     # the form that does not cancel (the other root is far when the parabola is nearly a line)
@@ -404,15 +402,16 @@ def bracket_trials(state: BracketState, tol: float = BISECTION_TOL) -> list[floa
     """The pitches the next round of :func:`bracket_pitch` certifies (side by side).
 
     Two pitches around the estimate of the smallest pitch
-    (:func:`smallest_pitch_estimate`): ``margin`` below it, four times the
-    estimate's error (the parabola's distance from the line, or without a
-    parabola the change since the previous round), at least ``tol / 10``; with
-    neither, a sixty-fourth of the bracket. Above it by as much, or, once the
-    margin is small, by what keeps the pair within 0.9 ``tol``: a free pitch
-    costs the certificate about 1/sqrt(its nearest miss), so it is placed no
-    nearer than it must be. Those outside the bracket are left out; the
-    midpoint instead (a bisection step) if none is left, when there is no
-    estimate inside the bracket, or when the last two rounds did not halve it.
+    (:func:`smallest_pitch_estimate`). ``margin`` below it: the estimate's
+    likely error, the parabola's distance from the line; with only two free
+    pitches (no parabola), four times the change of the estimate since the
+    previous round, or a sixteenth of the bracket in the first; at least
+    ``tol / 10``. Above it by as much, or, once that is small, by what keeps the
+    pair within 0.9 ``tol``: a free pitch costs the certificate about
+    1/sqrt(its nearest miss), so it is placed no nearer than it must be. Those
+    outside the bracket are left out; the midpoint instead (a bisection step) if
+    none is left, when there is no estimate inside the bracket, or when the last
+    two rounds did not halve it.
     """
     low, high = state.low, state.high
     middle = [0.5 * (low + high)]
@@ -436,8 +435,9 @@ def bracket_pitch(
     certificate alone; returns the bracket and the approaches it certified, in order.
 
     Above the smallest pitch the certificate's nearest miss grows about linearly
-    with the pitch (by about 1 m per m on the contest), so the secant through the
-    two smallest free pitches estimates where it reaches zero. Each round
+    with the pitch (by about 1 m per m on the contest), so the parabola through
+    the three smallest free pitches (or the line through two) estimates where it
+    reaches zero. Each round
     certifies the pitches of :func:`bracket_trials` (``examine_pitches``, side by
     side) and keeps the narrower bracket they prove. The estimates only choose
     where to look: low touches and high is free at every step, whatever the
