@@ -17,12 +17,11 @@ from __future__ import annotations
 import sys
 from concurrent.futures import Future
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from experiments.atomic import atomic_write_json
-from experiments.figures import save_figure
 from experiments.pools import SIDE_BY_SIDE, InProcess, abandon, local_pool, timed
 from experiments.progress import Progress
 from experiments.tables import table_handles, write_table
@@ -37,6 +36,10 @@ from solvers.scenario import Result, TurnaroundScenario
 from solvers.tasks.turnaround import (
     lengths_by_ratio,
 )
+
+if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn, after the second
+    # process has started: the two imports then overlap (about 0.7 s)
+    import matplotlib.pyplot as plt
 
 CONTEST_TIMES = np.arange(-100.0, 101.0)
 """The time grid of the contest's template result4.xlsx: -100, -99, ..., 100 s."""
@@ -108,6 +111,8 @@ def _run(
                 motion.speed[:, columns],
             )
     with progress.step("drawing q4_path.png and q4_speeds.png"):
+        from experiments.figures import save_figure
+
         save_figure(path_figure(geometry, motion, columns), out / "q4_path.png")
         save_figure(speeds_figure(motion), out / "q4_speeds.png")
     with progress.step("tabulating the S-curve's length against the ratio"):
@@ -303,6 +308,8 @@ def _path_pieces(geometry: TurnaroundGeometry, u_max: float, u_min: float) -> li
 
 
 def _draw_path(ax: plt.Axes, geometry: TurnaroundGeometry, pieces: list, legend: bool) -> None:
+    from experiments.figures import plt
+
     disc = plt.Circle((0, 0), geometry.radius, fill=False, ls="--", color="0.3", lw=0.8)
     ax.add_patch(disc)
     for label, colour, (x, y) in pieces:
@@ -316,6 +323,8 @@ def path_figure(
     geometry: TurnaroundGeometry, motion: Trajectory, columns: np.ndarray
 ) -> plt.Figure:
     """The S-curve up close, then the dragon on the whole path at the table's moments."""
+    from experiments.figures import plt
+
     pieces = _path_pieces(geometry, float(motion.u.max()) + 5.0, float(motion.u.min()))
     fig, axes = plt.subplots(2, 3, figsize=(13, 8.8))
     ax = axes.flat[0]
@@ -371,6 +380,8 @@ def speeds_figure(motion: Trajectory, handles: tuple[int, ...] | None = None) ->
     benches over the joints, about 1.65 s per bench, faster than one sample
     per second resolves: the lines between the dots are not the motion.
     """
+    from experiments.figures import plt
+
     fig, (left, right) = plt.subplots(1, 2, figsize=(13, 4.8))
     n_handles = motion.speed.shape[0]
     for k in table_handles(n_handles) if handles is None else handles:
