@@ -23,6 +23,7 @@ import numpy as np
 
 from experiments.atomic import atomic_write_json
 from experiments.pools import SIDE_BY_SIDE, InProcess, abandon, local_pool, timed
+from experiments.preload import preload
 from experiments.progress import Progress
 from experiments.tables import table_handles, write_table
 from experiments.tasks import BY_NAME
@@ -37,8 +38,8 @@ from solvers.tasks.turnaround import (
     lengths_by_ratio,
 )
 
-if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn, after the second
-    # process has started: the two imports then overlap (about 0.7 s)
+if TYPE_CHECKING:  # matplotlib is imported after the second process has started, in a
+    # thread while the motion is solved (experiments.preload)
     import matplotlib.pyplot as plt
 
 CONTEST_TIMES = np.arange(-100.0, 101.0)
@@ -85,6 +86,7 @@ def _run(
     shorter: Future | None,
 ) -> dict:
     """:func:`run`, with the shortest S-curve from ``shorter`` (None: found here, last)."""
+    figures = preload()
     dragon = scenario.dragon
     geometry = scenario.geometry
     with progress.step("solving the motion as one NLP and checking it against the numpy solver"):
@@ -111,6 +113,7 @@ def _run(
                 motion.speed[:, columns],
             )
     with progress.step("drawing q4_path.png and q4_speeds.png"):
+        figures.ready()
         from experiments.figures import save_figure
 
         save_figure(path_figure(geometry, motion, columns), out / "q4_path.png")

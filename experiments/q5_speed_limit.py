@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from experiments.atomic import atomic_write_json
-from experiments.figures import save_figure
+from experiments.preload import preload
 from experiments.progress import Progress
 from experiments.tables import handle_label
 from experiments.tasks import BY_NAME
@@ -42,6 +42,9 @@ from solvers.tasks.speed_limit import (
     speed_limit_within,
 )
 
+if TYPE_CHECKING:  # imported in a thread while the NLPs are solved (experiments.preload)
+    import matplotlib.pyplot as plt
+
 ZOOM_HALF_WIDTH = 0.6
 """Half width (s) of the figure's zoom on the peak."""
 ZOOM_HANDLES = 9
@@ -61,6 +64,7 @@ def run(
     """
     progress = progress or Progress("q5", stream=None)
     out = Path(out)
+    figures = preload()
     with progress.step("scanning, bracketing and maximising the speed ratio, checked"):
         result = speed_limit(
             settings.limit,
@@ -88,6 +92,9 @@ def run(
             "search": search_section(result),
         }
     with progress.step("drawing q5_speeds.png"):
+        figures.ready()
+        from experiments.figures import save_figure
+
         save_figure(speeds_figure(result), out / "q5_speeds.png")
     summary["seconds"] = {"solver": result.seconds, "steps": dict(progress.seconds)}
     atomic_write_json(out / "q5.json", summary)
@@ -265,6 +272,8 @@ def _zoom(ax: plt.Axes, result: SpeedLimit) -> None:
 
 def speeds_figure(result: SpeedLimit) -> plt.Figure:
     """Every handle's speed ratio over the head's position, and a zoom on the peak."""
+    from experiments.figures import plt
+
     fig, (left, right) = plt.subplots(1, 2, figsize=(14, 5.2), width_ratios=(1.4, 1))
     _overview(left, result)
     _zoom(right, result)

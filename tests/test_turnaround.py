@@ -425,14 +425,3 @@ def test_the_reference_motions_front_is_the_whole_chains_rows():
     for bad in (1, LINKS.size + 2, 3.0):
         with pytest.raises(ValueError, match="handles must be an integer"):
             motion.front(times, bad)
-
-
-def test_the_q4_script_loads_matplotlib_only_to_draw():
-    """q4 starts its second process (the shortest curve) before it draws: importing the
-    script must not import matplotlib (0.7 s), which the two processes then overlap."""
-    import subprocess
-    import sys
-
-    code = "import sys, experiments.q4_turnaround; print('matplotlib' in sys.modules)"
-    shown = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert shown.stdout.strip() == "False"

@@ -1,0 +1,43 @@
+"""Importing the figure modules in a background thread (experiments.preload)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from experiments.preload import preload
+
+
+def _fresh(code: str) -> str:
+    """``code``'s output in a fresh interpreter, where nothing is imported yet."""
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.strip()
+
+
+def test_the_figure_modules_are_imported_by_the_thread():
+    code = (
+        "import sys, threading\n"
+        "from experiments.preload import preload\n"
+        "before = 'matplotlib.pyplot' in sys.modules\n"
+        "p = preload()\n"
+        "p.ready()\n"
+        "print(before, 'matplotlib.pyplot' in sys.modules, threading.active_count())"
+    )
+    assert _fresh(code) == "False True 1"  # imported, and the thread is gone
+
+
+@pytest.mark.parametrize("script", ["experiments.q4_turnaround", "experiments.q5_speed_limit"])
+def test_the_nlp_tasks_import_matplotlib_only_to_draw(script):
+    """q4 and q5 import matplotlib in the thread while they solve, not with the script."""
+    assert _fresh(f"import sys, {script}; print('matplotlib' in sys.modules)") == "False"
+
+
+def test_a_failed_import_is_left_to_the_main_thread():
+    """ready() does not raise: the caller's own import names what is missing."""
+    waiting = preload("experiments.no_such_module")
+    waiting.ready()
+    with pytest.raises(ModuleNotFoundError, match="no_such_module"):
+        import experiments.no_such_module  # noqa: F401
