@@ -155,21 +155,20 @@ def examine_many(
     report: Callable[[Approach], None] | None = None,
     pool: CertifyingPool | None = None,
     costs: Sequence[float] | None = None,
-    busy: float = 0.0,
 ) -> list[Approach]:
     """:func:`examine` every pitch, all together, in the order given.
 
     The certificates are computed side by side (:func:`certify_many`), shared
     between this process and the workers of ``pool`` (:func:`certifying_pool`;
     None: all here) by their estimated ``costs`` (default: alternately; in
-    seconds, as :func:`_cost`, if the workers are still ``busy`` that long).
+    seconds, as :func:`_cost`).
     ``report`` is called with each result as it is ready: this process's as
     each ends, a worker's when its share is done.
     """
     pitches = [float(p) for p in pitches]
     parts = 1 + (pool.size if pool is not None else 0)
     costs = list(costs) if costs is not None else [1.0] * len(pitches)
-    here, *elsewhere = _shares(costs, parts, busy)
+    here, *elsewhere = _shares(costs, parts)
     later = [
         (
             share,
@@ -236,15 +235,14 @@ def _jobs(
     return motions, [(0.0, approach_end(p, radius, start_turn, head_speed)) for p in pitches]
 
 
-def _shares(costs: list[float], parts: int, busy: float = 0.0) -> list[list[int]]:
+def _shares(costs: list[float], parts: int) -> list[list[int]]:
     """Indices of ``parts`` shares balanced by cost (largest first, to the least loaded).
 
     Equal costs go round the shares in turn, so that neighbouring pitches (of
-    similar cost) go to different processes. The first share is this process's;
-    the others (the workers') start with a load of ``busy``.
+    similar cost) go to different processes. The first share is this process's.
     """
     shares: list[list[int]] = [[] for _ in range(parts)]
-    load = [0.0] + [busy] * (parts - 1)
+    load = [0.0] * parts
     for k in sorted(range(len(costs)), key=lambda k: -costs[k]):  # stable: in order if equal
         part = load.index(min(load))
         shares[part].append(k)
@@ -437,12 +435,12 @@ def bracket_pitch(
     Above the smallest pitch the certificate's nearest miss grows about linearly
     with the pitch (by about 1 m per m on the contest), so the parabola through
     the three smallest free pitches (or the line through two) estimates where it
-    reaches zero. Each round
-    certifies the pitches of :func:`bracket_trials` (``examine_pitches``, side by
-    side) and keeps the narrower bracket they prove. The estimates only choose
-    where to look: low touches and high is free at every step, whatever the
-    nearest misses do, and when two rounds have not halved the bracket the next is
-    a bisection step, so it at least halves every three rounds.
+    reaches zero. Each round certifies the pitches of :func:`bracket_trials`
+    (``examine_pitches``, side by side) and keeps the narrower bracket they
+    prove. The estimates only choose where to look: low touches and high is free
+    at every step, whatever the nearest misses do, and when two rounds have not
+    halved the bracket the next is a bisection step, so it at least halves every
+    three rounds.
     """
     visited: list[Approach] = []
     for _ in range(MAX_BRACKET_ROUNDS):
