@@ -2,10 +2,9 @@
 
 ``solvers.tasks.min_pitch`` sweeps the pitch (each pitch certified exactly), polishes
 the answer with the grazing NLP and confirms it by certificates just above
-and below (and, on request, by an independent search on the certificate alone). This script
-writes q3.json and two
-figures: the sweep (smallest gap over the approach against the pitch) and the
-dragon at the binding moment.
+and below (and, on request, by an independent search on the certificate alone).
+This script writes q3.json and two figures: the sweep (smallest gap over the
+approach against the pitch) and the dragon at the binding moment.
 """
 
 from __future__ import annotations
@@ -75,7 +74,7 @@ def run(
             "bisection_bracket_m": list(found.bisection)
             if found.bisection
             else "skipped (--no-bisect); tests/test_min_pitch.py always runs it",
-            "independent_search": [_searched(a) for a in found.search],
+            "independent_search": [_evidence(a) for a in found.search],
             "certificate_above": _evidence(found.above),
             "certificate_below": _evidence(found.below),
             "grazing_nlp": found.nlp,
@@ -87,14 +86,6 @@ def run(
     }
     atomic_write_json(out / "q3.json", summary)
     return summary
-
-
-def _searched(approach: Approach) -> dict:
-    """A pitch the independent search certified: free (with its nearest miss) or not."""
-    entry = {"pitch_m": approach.pitch, "collision_free": approach.feasible}
-    if approach.feasible:
-        entry["nearest_miss_m"] = approach.smallest_gap
-    return entry
 
 
 def _evidence(approach: Approach) -> dict:

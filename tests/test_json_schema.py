@@ -99,13 +99,18 @@ def same_keys(rows: dict[str, str]) -> dict[str, str]:
     return {key: match[1] for key, row in rows.items() if (match := SAME_KEYS.search(row))}
 
 
+def under(path: str, prefix: str) -> bool:
+    """Whether ``path`` is a key of the object ``prefix``, or of the elements of the list."""
+    return path.startswith((prefix + ".", prefix + "[]."))
+
+
 def as_documented(paths: set[str], aliases: dict[str, str]) -> set[str]:
     """The paths with every key under an alias rewritten as a key under its target."""
     longest_first = sorted(aliases, key=len, reverse=True)
     result = set()
     for path in paths:
         for _ in range(len(aliases) + 1):  # an alias may lead to another one
-            alias = next((a for a in longest_first if path.startswith(a + ".")), None)
+            alias = next((a for a in longest_first if under(path, a)), None)
             if alias is None:
                 break
             path = aliases[alias] + path[len(alias) :]
@@ -140,9 +145,7 @@ def test_page_documents_exactly_the_keys_of_the_file(task, small_results):
     expected = expected_keys(task, read_result(small_results, task), rows)
 
     targets = {
-        target
-        for target in same_keys(rows).values()
-        if not any(key.startswith(target + ".") for key in rows)
+        target for target in same_keys(rows).values() if not any(under(key, target) for key in rows)
     }
     missing = sorted(expected - set(rows))
     stale = sorted(set(own) - expected)
