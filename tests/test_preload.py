@@ -24,9 +24,12 @@ def test_the_figure_modules_are_imported_by_the_thread():
         "before = 'matplotlib.pyplot' in sys.modules\n"
         "p = preload()\n"
         "p.ready()\n"
-        "print(before, 'matplotlib.pyplot' in sys.modules, threading.active_count())"
+        "threads = [t for t in threading.enumerate() if t.name.startswith('preload')]\n"
+        "for t in threads: t.join(timeout=10)\n"
+        "print(before, 'matplotlib.pyplot' in sys.modules, any(t.is_alive() for t in threads))"
     )
-    assert _fresh(code) == "False True 1"  # imported, and the thread is gone
+    # imported, and the thread ends (it may have ended already when ready() returned)
+    assert _fresh(code) == "False True False"
 
 
 @pytest.mark.parametrize("script", ["experiments.q4_turnaround", "experiments.q5_speed_limit"])
