@@ -230,23 +230,31 @@ def test_the_estimate_is_the_parabola_and_its_error_the_line_s_distance():
 def test_every_pitch_is_certified_once_and_the_checks_always(monkeypatch, workers, bisect):
     """min_pitch's orchestration with fake certificates (free above 0.4503374 m, nearest
     miss growing 1 m per m) and a fake NLP: a worker certifies the search's first round
-    while the NLP is solved, that round is not certified again, the +-1e-6 m checks are
-    certified with the next round or alone, and nothing is certified twice."""
+    while the NLP is solved and this process certifies the +-1e-6 m checks meanwhile
+    (without a worker: with the next round, or alone), that round is not certified again,
+    and nothing is certified twice."""
     import solvers.tasks.min_pitch as task
 
     threshold = 0.4503374
     certified: list[float] = []
+    events: list[tuple] = []  # ("worker", pitches), ("here", pitches), ("awaited",)
 
     def approaches(pitches):
         certified.extend(pitches)
         return [fake(p, p > threshold, max(p - threshold, 0.0)) for p in pitches]
 
+    def here(chosen, *_, pool=None, **__):
+        if pool is None:
+            events.append(("here", list(chosen)))
+        return approaches(chosen)
+
     early: list[list[float]] = []
 
     def later(pitches, *_):
         early.append(list(pitches))
+        events.append(("worker", list(pitches)))
         found = approaches(pitches)
-        return lambda: found
+        return lambda: events.append(("awaited",)) or found
 
     @contextmanager
     def pool(n):
@@ -255,7 +263,7 @@ def test_every_pitch_is_certified_once_and_the_checks_always(monkeypatch, worker
     grazing = {"pitch": threshold, "t": 216.3, "contact": None, "head_radius": 4.57}
     grazing |= {"head_polar_angle": 63.8, "at_end": False, "nlp": {}}
     monkeypatch.setattr(task, "certifying_pool", pool)
-    monkeypatch.setattr(task, "examine_many", lambda chosen, *_, **__: approaches(chosen))
+    monkeypatch.setattr(task, "examine_many", here)
     monkeypatch.setattr(task, "examine_later", later)
     monkeypatch.setattr(task, "_solve_grazing", lambda *_: grazing)
     found = min_pitch(pitches=(0.44, 0.45, 0.46, 0.47, 0.48), bisect=bisect, workers=workers)
@@ -271,3 +279,46 @@ def test_every_pitch_is_certified_once_and_the_checks_always(monkeypatch, worker
     low, high = found.bisection
     assert low < threshold < high and high - low <= BISECTION_TOL
     assert early == ([searched[:2]] if workers > 1 else [])
+    if workers > 1:  # the checks are certified here between the worker's start and its end
+        pair = [threshold + 1e-6, threshold - 1e-6]
+        assert events == [("worker", searched[:2]), ("here", pair), ("awaited",)]
+
+
+@pytest.mark.parametrize(
+    "miss",
+    [
+        lambda p: (p - 0.4503374) * (1 + 3 * (p - 0.4503374)),
+        lambda p: (p - 0.4503374) * (1 + 30 * (p - 0.4503374)),
+        lambda p: (p - 0.4503374) * (1 - 20 * (p - 0.4503374)),
+    ],
+)
+def test_a_smooth_nearest_miss_is_bracketed_in_one_round(miss):
+    """Nearest misses that bend a little (the contest's law with curvature): the parabola
+    through the sweep's free pitches is off by far less than its distance from the line
+    says, and the first round's pair, never wider than 0.9 tol, closes the bracket."""
+    state = BracketState.of_sweep(_sweep(0.4503374, miss), 2)
+    _, error = smallest_pitch_estimate(state.misses)
+    assert error > 0.45 * BISECTION_TOL  # the distance from the line alone: a wider pair
+    bracket, rounds = _searched(0.4503374, miss, _sweep(0.4503374, miss), 2)
+    assert len(rounds) == 1
+    low, high = rounds[0]
+    assert high - low <= 0.9 * BISECTION_TOL + 1e-15
+    assert bracket == (low, high) and low < 0.4503374 < high
+
+
+def test_the_pair_is_never_wider_than_nine_tenths_of_the_tolerance():
+    """Whatever the estimate's error, both pitches of a round lie within 0.9 tol."""
+    rng = np.random.default_rng(7)
+    paired = 0
+    for _ in range(200):
+        low = 0.45 + rng.uniform(0, 1e-3)
+        high = low + rng.uniform(1e-6, 1e-2)
+        p = np.sort(high + rng.uniform(0, 2e-2, 3))
+        slope, bend = rng.uniform(0.2, 3), rng.uniform(-50, 50)
+        root = rng.uniform(low, high)
+        misses = tuple((float(q), float(slope * (q - root) + bend * (q - root) ** 2)) for q in p)
+        trials = bracket_trials(BracketState(low, high, misses))
+        assert all(low < q < high for q in trials)
+        assert max(trials) - min(trials) <= 0.9 * BISECTION_TOL + 1e-15
+        paired += len(trials) == 2
+    assert paired >= 50  # most rounds are pairs around an estimate, not bisection steps

@@ -404,9 +404,13 @@ def bracket_trials(state: BracketState, tol: float = BISECTION_TOL) -> list[floa
     likely error, the parabola's distance from the line; with only two free
     pitches (no parabola), four times the change of the estimate since the
     previous round, or a sixteenth of the bracket in the first; at least
-    ``tol / 10``. Above it by as much, or, once that is small, by what keeps the
-    pair within 0.9 ``tol``: a free pitch costs the certificate about
-    1/sqrt(its nearest miss), so it is placed no nearer than it must be. Those
+    ``tol / 10`` and at most ``0.45 tol``. Above it by what keeps the pair 0.9
+    ``tol`` wide, or by as much if that is more: a free pitch costs the
+    certificate about 1/sqrt(its nearest miss), so it is placed no nearer than it
+    must be. The pair is never wider than 0.9 ``tol``, so that every round can
+    close the bracket: the distance from the line overstates the parabola's own
+    error (on the contest 4.4e-7 m against 3.7e-9 m), and a pair as wide as it
+    needed a second round. Those
     outside the bracket are left out; the midpoint instead (a bisection step) if
     none is left, when there is no estimate inside the bracket, or when the last
     two rounds did not halve it.
@@ -419,7 +423,7 @@ def bracket_trials(state: BracketState, tol: float = BISECTION_TOL) -> list[floa
         return middle
     if error is None:
         error = (high - low) / 16 if state.estimate is None else 4 * abs(guess - state.estimate)
-    margin = max(tol / 10, error)
+    margin = min(max(tol / 10, error), 0.45 * tol)
     above = max(margin, 0.9 * tol - margin)
     return [p for p in (guess - margin, guess + above) if low < p < high] or middle
 
@@ -479,8 +483,8 @@ def min_pitch(
 
     The NLP's answer is always confirmed by certificates at +- ``PITCH_TOL``;
     with ``bisect`` it is also compared with an independent search in the
-    sweep's bracket by the certificate alone (:func:`bracket_pitch`, about four
-    more certificates on the contest). The
+    sweep's bracket by the certificate alone (:func:`bracket_pitch`, two more
+    certificates on the contest). The
     certificates are shared among ``workers`` processes, this one included
     (see :func:`certifying_pool`); 1 runs all in this process.
 
@@ -518,8 +522,14 @@ def min_pitch(
 
         started = time.perf_counter()
         checks = [grazing["pitch"] + PITCH_TOL, grazing["pitch"] - PITCH_TOL]
-        certified = {} if ahead is None else {a.pitch: a for a in ahead()}
+        certified: dict[float, Approach] = {}
         waiting = list(checks)
+        if ahead is not None:
+            # the checks, here, while the worker finishes the first round
+            here = examine_many(checks, radius, start_turn, head_speed, dragon)
+            certified.update((a.pitch, a) for a in here)
+            waiting.clear()
+            certified.update((a.pitch, a) for a in ahead())
 
         def examine_pitches(chosen: list[float]) -> list[Approach]:
             missing = [p for p in chosen if p not in certified]
