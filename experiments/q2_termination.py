@@ -17,6 +17,7 @@ import numpy as np
 from experiments.atomic import atomic_write_json
 from experiments.figures import contact_figure, gap_history_figure, plt, save_figure
 from experiments.progress import Progress
+from experiments.smallest_gaps import smallest_gaps
 from experiments.tables import table_handles, write_table
 from experiments.tasks import BY_NAME
 from experiments.xlsx import template_path, write_snapshot_workbook
@@ -160,47 +161,6 @@ def _pairs_figure(found: Termination, motion, dragon: Dragon, latest: float):
     ax.legend(fontsize=7, ncol=3, loc="upper right")
     fig.tight_layout()
     return fig
-
-
-_BLOCK = 1 << 16
-"""(pair, time) values :func:`smallest_gaps` computes at a time."""
-
-
-def smallest_gaps(motion, dragon: Dragon, times: np.ndarray, exact_below: float = 0.01):
-    """Smallest signed distance over all non-adjacent pairs at each time (m).
-
-    The separating-axis value (exact when benches overlap or touch, a lower
-    bound when apart) screens the pairs; where it is below ``exact_below`` the
-    exact signed distance replaces it. So the curve is exact wherever it is
-    below ``exact_below``, which is all the figure is about. Pairs more than
-    0.5 m apart by their circumscribed circles at all of 20 sample times are
-    left out: no pair closes 0.5 m between two samples.
-    """
-    x, y, _, _ = motion(times)
-    frames = rectangles.bench_frames(x, y, dragon)
-    centre = np.stack([frames.cx, frames.cy], axis=-1)
-    reach = np.hypot(frames.half_u, frames.half_v)
-    i, j = np.triu_indices(dragon.n_benches, k=2)
-    sampled = slice(None, None, max(1, times.size // 20))
-    apart = np.linalg.norm(centre[i, sampled] - centre[j, sampled], axis=2)
-    near = np.flatnonzero((apart - reach[i, sampled] - reach[j, sampled]).min(axis=1) < 0.5)
-    i, j = i[near], j[near]
-    corners = rectangles.bench_corners(x, y, dragon)
-    smallest = np.full(times.size, np.inf)
-    step = max(1, _BLOCK // times.size)  # pairs at a time: their frames stay in cache
-    for lo in range(0, i.size, step):
-        a, b = i[lo : lo + step], j[lo : lo + step]
-        gap = rectangles.separating_axis_gap(_frames(frames, a), _frames(frames, b))
-        close = gap < exact_below
-        pair, moment = np.nonzero(close)
-        exact = rectangles.signed_distance(corners[a[pair], moment], corners[b[pair], moment])
-        gap[close] = exact.distance
-        np.minimum(smallest, gap.min(axis=0), out=smallest)
-    return smallest
-
-
-def _frames(frames: rectangles.RectangleFrames, benches: np.ndarray) -> rectangles.RectangleFrames:
-    return rectangles.RectangleFrames(**{k: v[benches] for k, v in vars(frames).items()})
 
 
 if __name__ == "__main__":

@@ -17,15 +17,15 @@ import numpy as np
 
 from experiments.atomic import atomic_write_json
 from experiments.figures import contact_figure, plt, save_figure
+from experiments.pools import InProcess
 from experiments.progress import Progress
-from experiments.q2_termination import smallest_gaps
+from experiments.smallest_gaps import approach_gaps
 from experiments.tasks import BY_NAME
 from formulation.paths import ArchimedeanSpiral
 from solvers.independent import rectangles
-from solvers.independent.certificate import spiral_motion
 from solvers.numerics.path_eval import PathEvaluator
 from solvers.scenario import CoilingScenario, PitchSearch
-from solvers.tasks.min_pitch import Approach, MinPitch, approach_end
+from solvers.tasks.min_pitch import WORKERS, Approach, MinPitch, certifying_pool
 
 
 def run(
@@ -39,17 +39,30 @@ def run(
     progress = progress or Progress("q3", stream=None)
     out = Path(out)
     dragon = scenario.dragon
-    with progress.step(
-        f"sweeping {search.pitches().size} pitches, solving the grazing NLP, certifying"
-    ):
-        checked = scenario.min_pitch(
-            search, report=lambda approach: progress.tick("." if approach.feasible else "x")
-        )
-    found = checked.answer
-    with progress.step("drawing q3_pitch_sweep.png, q3_contact.png and q3_approach.png"):
-        save_figure(_sweep_figure(found), out / "q3_pitch_sweep.png")
-        save_figure(_contact_figure(found, scenario, search), out / "q3_contact.png")
-        save_figure(_approach_figure(found, scenario, search), out / "q3_approach.png")
+    with certifying_pool(WORKERS) as pool:
+        with progress.step(
+            f"sweeping {search.pitches().size} pitches, solving the grazing NLP, certifying"
+        ):
+            checked = scenario.min_pitch(
+                search,
+                report=lambda approach: progress.tick("." if approach.feasible else "x"),
+                pool=pool,
+            )
+        found = checked.answer
+        with progress.step("drawing q3_pitch_sweep.png, q3_contact.png and q3_approach.png"):
+            # the approach's gaps (numpy only) in the worker while the other two are drawn
+            approach = (InProcess() if pool is None else pool.executor).submit(
+                approach_gaps,
+                found.pitch,
+                search.radius,
+                scenario.start_turn,
+                scenario.head_speed,
+                dragon,
+            )
+            save_figure(_sweep_figure(found), out / "q3_pitch_sweep.png")
+            save_figure(_contact_figure(found, scenario, search), out / "q3_contact.png")
+            figure = _approach_figure(found, search, *approach.result())
+            save_figure(figure, out / "q3_approach.png")
     contact = found.contact
     summary = {
         "task": "q3",
@@ -159,18 +172,13 @@ def _contact_figure(found: MinPitch, scenario: CoilingScenario, search: PitchSea
     return fig
 
 
-def _approach_figure(found: MinPitch, scenario: CoilingScenario, search: PitchSearch) -> plt.Figure:
-    """Smallest gap over all pairs against the head's radius, the last 20 s of the approach."""
-    dragon, speed = scenario.dragon, scenario.head_speed
-    end = approach_end(found.pitch, search.radius, scenario.start_turn, speed)
-    times = np.arange(max(0.0, end - 20.0 / speed), end, 0.01 / speed)
-    times = np.append(times, end)
-    theta0 = 2 * math.pi * scenario.start_turn
-    motion = spiral_motion(found.pitch, speed, theta0, dragon)
-    gaps = smallest_gaps(motion, dragon, times)
-    x, y, _, _ = motion.front(times, 2)  # the head's bench: where the head is
+def _approach_figure(
+    found: MinPitch, search: PitchSearch, head_radius: np.ndarray, gaps: np.ndarray
+) -> plt.Figure:
+    """Smallest gap over all pairs against the head's radius, the last 20 s of the approach
+    (:func:`experiments.smallest_gaps.approach_gaps`)."""
     fig, ax = plt.subplots(figsize=(8, 4.2))
-    ax.plot(np.hypot(x[0], y[0]), 1000 * gaps, color="tab:blue", lw=1.0)
+    ax.plot(head_radius, 1000 * gaps, color="tab:blue", lw=1.0)
     ax.axhline(0.0, color="black", lw=0.6)
     ax.axvline(search.radius, color="black", ls=":", lw=0.8)
     ax.axvline(found.head_radius, color="tab:red", ls="--", lw=0.8)

@@ -232,6 +232,7 @@ class CoilingScenario(_ScenarioBase):
         verify: bool = True,
         report=None,
         workers: int | None = None,
+        pool=None,
         **changes: Any,
     ) -> Result:
         """The smallest pitch that reaches the turnaround disc untouched (Task 3).
@@ -244,7 +245,8 @@ class CoilingScenario(_ScenarioBase):
         ``search.bisect``) adds the independent search of the pitch by the
         certificate alone, without which the result is marked unverified.
         ``workers`` processes sweep the pitches (default: up to 2; 1 inside a
-        study's own worker processes).
+        study's own worker processes), or those of an open ``pool``
+        (:func:`solvers.tasks.min_pitch.certifying_pool`), which stays open.
         """
         from solvers.tasks.min_pitch import WORKERS, min_pitch
 
@@ -258,6 +260,7 @@ class CoilingScenario(_ScenarioBase):
             report=report,
             bisect=verify and search.bisect,
             workers=WORKERS if workers is None else workers,
+            pool=pool,
         )
         checks = {
             "pitch_above_nearest_miss_m": found.above.smallest_gap,

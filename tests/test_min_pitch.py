@@ -322,3 +322,30 @@ def test_the_pair_is_never_wider_than_nine_tenths_of_the_tolerance():
         assert max(trials) - min(trials) <= 0.9 * BISECTION_TOL + 1e-15
         paired += len(trials) == 2
     assert paired >= 50  # most rounds are pairs around an estimate, not bisection steps
+
+
+def test_a_pool_given_is_used_and_none_is_started(monkeypatch):
+    """min_pitch certifies in the caller's open pool (q3 then computes a figure's data in
+    it) and starts none of its own."""
+    import solvers.tasks.min_pitch as task
+
+    threshold, given = 0.4503374, object()
+    pools: list[object] = []
+
+    def approaches(chosen, *_, pool=None, **__):
+        pools.append(pool)
+        return [fake(p, p > threshold, max(p - threshold, 0.0)) for p in chosen]
+
+    def refuse(_):
+        raise AssertionError("min_pitch started a pool of its own")
+
+    grazing = {"pitch": threshold, "t": 216.3, "contact": None, "head_radius": 4.57}
+    grazing |= {"head_polar_angle": 63.8, "at_end": False, "nlp": {}}
+    monkeypatch.setattr(task, "certifying_pool", refuse)
+    monkeypatch.setattr(task, "examine_many", approaches)
+    monkeypatch.setattr(task, "examine_later", lambda p, *_: (lambda found: lambda: found)(
+        approaches(p, pool=given)))  # fmt: skip
+    monkeypatch.setattr(task, "_solve_grazing", lambda *_: grazing)
+    found = min_pitch(pitches=(0.44, 0.45, 0.46, 0.47, 0.48), bisect=True, pool=given)
+    assert pools[0] is given  # the sweep
+    assert found.bisection[0] < threshold < found.bisection[1]

@@ -36,7 +36,7 @@ import os
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -478,6 +478,7 @@ def min_pitch(
     report: Callable[[Approach], None] | None = None,
     bisect: bool = False,
     workers: int = WORKERS,
+    pool: CertifyingPool | None = None,
 ) -> MinPitch:
     """The smallest pitch of the feasible range that reaches the top of ``pitches``.
 
@@ -486,7 +487,9 @@ def min_pitch(
     sweep's bracket by the certificate alone (:func:`bracket_pitch`, two more
     certificates on the contest). The
     certificates are shared among ``workers`` processes, this one included
-    (see :func:`certifying_pool`); 1 runs all in this process.
+    (see :func:`certifying_pool`); 1 runs all in this process. A ``pool``
+    already open (:func:`certifying_pool`) is used instead, and stays open for
+    the caller's further work.
 
     Raises
     ------
@@ -500,7 +503,7 @@ def min_pitch(
     started = time.perf_counter()
     for pitch in (pitches[0], pitches[-1]):
         approach_end(float(pitch), radius, start_turn, head_speed)
-    with certifying_pool(workers) as pool:
+    with nullcontext(pool) if pool is not None else certifying_pool(workers) as pool:
 
         def examined(chosen: Sequence[float], **how) -> list[Approach]:
             return examine_many(chosen, radius, start_turn, head_speed, dragon, pool=pool, **how)
