@@ -3,8 +3,9 @@
 ``solvers.tasks.min_pitch`` sweeps the pitch (each pitch certified exactly), polishes
 the answer with the grazing NLP and confirms it by certificates just above
 and below (and, on request, by an independent search on the certificate alone).
-This script writes q3.json and two figures: the sweep (smallest gap over the
-approach against the pitch) and the dragon at the binding moment.
+This script writes q3.json and three figures: the sweep (smallest gap over the
+approach against the pitch), the dragon at the binding moment, and the smallest
+gap over the approach's last 20 s at the answer.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from formulation.paths import ArchimedeanSpiral
 from solvers.independent import rectangles
 from solvers.numerics.path_eval import PathEvaluator
 from solvers.scenario import CoilingScenario, PitchSearch
-from solvers.tasks.min_pitch import WORKERS, Approach, MinPitch, certifying_pool
+from solvers.tasks.min_pitch import WORKERS, Approach, MinPitch, approach_end, certifying_pool
 
 
 def run(
@@ -50,14 +51,10 @@ def run(
             )
         found = checked.answer
         with progress.step("drawing q3_pitch_sweep.png, q3_contact.png and q3_approach.png"):
-            # the approach's gaps (numpy only) in the worker while the other two are drawn
+            # the approach's gaps (numpy, no matplotlib) in the worker while the others are drawn
+            end = approach_end(found.pitch, search.radius, scenario.start_turn, scenario.head_speed)
             approach = (InProcess() if pool is None else pool.executor).submit(
-                approach_gaps,
-                found.pitch,
-                search.radius,
-                scenario.start_turn,
-                scenario.head_speed,
-                dragon,
+                approach_gaps, found.pitch, scenario.start_turn, scenario.head_speed, dragon, end
             )
             save_figure(_sweep_figure(found), out / "q3_pitch_sweep.png")
             save_figure(_contact_figure(found, scenario, search), out / "q3_contact.png")

@@ -1,7 +1,7 @@
 """The smallest gap over all pairs of benches at many times, for the gap figures.
 
-Plain numpy on the independent solver's motion (no matplotlib), so that it can
-run in a worker process while the figures are drawn (Task 3).
+Numpy and the independent solver's motion alone (no matplotlib, no CasADi), so
+that it can run in a worker process while the figures are drawn (Task 3).
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import numpy as np
 from formulation.dragon import Dragon
 from solvers.independent import rectangles
 from solvers.independent.certificate import spiral_motion
-from solvers.tasks.min_pitch import approach_end
 
 _BLOCK = 1 << 16
 """(pair, time) values :func:`smallest_gaps` computes at a time."""
@@ -57,11 +56,11 @@ def _frames(frames: rectangles.RectangleFrames, benches: np.ndarray) -> rectangl
 
 
 def approach_gaps(
-    pitch: float, radius: float, start_turn: float, head_speed: float, dragon: Dragon
+    pitch: float, start_turn: float, head_speed: float, dragon: Dragon, end: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The head's distance from the centre and the smallest gap (m) over the last 20 s of
-    the approach to the disc of ``radius``, every 0.01 s of head travel."""
-    end = approach_end(pitch, radius, start_turn, head_speed)
+    the approach that ends at ``end`` (s; :func:`solvers.tasks.min_pitch.approach_end`),
+    every 0.01 s of head travel."""
     times = np.arange(max(0.0, end - 20.0 / head_speed), end, 0.01 / head_speed)
     times = np.append(times, end)
     motion = spiral_motion(pitch, head_speed, 2 * math.pi * start_turn, dragon)

@@ -29,7 +29,7 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, ClassVar, Generic, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 
@@ -37,6 +37,9 @@ from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.turnaround import MAX_RADIUS, TurnaroundGeometry, s_curve
 from formulation.validation import check_fields, spec
 from solvers.tasks import coiling
+
+if TYPE_CHECKING:  # imported where used: the sweep's module loads the certificate
+    from solvers.tasks.min_pitch import CertifyingPool
 
 T = TypeVar("T")
 
@@ -232,7 +235,7 @@ class CoilingScenario(_ScenarioBase):
         verify: bool = True,
         report=None,
         workers: int | None = None,
-        pool=None,
+        pool: CertifyingPool | None = None,
         **changes: Any,
     ) -> Result:
         """The smallest pitch that reaches the turnaround disc untouched (Task 3).
@@ -245,8 +248,9 @@ class CoilingScenario(_ScenarioBase):
         ``search.bisect``) adds the independent search of the pitch by the
         certificate alone, without which the result is marked unverified.
         ``workers`` processes sweep the pitches (default: up to 2; 1 inside a
-        study's own worker processes), or those of an open ``pool``
-        (:func:`solvers.tasks.min_pitch.certifying_pool`), which stays open.
+        study's own worker processes), or, instead of ``workers``, those of an
+        open ``pool`` (:func:`solvers.tasks.min_pitch.certifying_pool`), which
+        stays open.
         """
         from solvers.tasks.min_pitch import WORKERS, min_pitch
 

@@ -260,12 +260,10 @@ def test_every_pitch_is_certified_once_and_the_checks_always(monkeypatch, worker
     def pool(n):
         yield object() if n > 1 else None
 
-    grazing = {"pitch": threshold, "t": 216.3, "contact": None, "head_radius": 4.57}
-    grazing |= {"head_polar_angle": 63.8, "at_end": False, "nlp": {}}
     monkeypatch.setattr(task, "certifying_pool", pool)
     monkeypatch.setattr(task, "examine_many", here)
     monkeypatch.setattr(task, "examine_later", later)
-    monkeypatch.setattr(task, "_solve_grazing", lambda *_: grazing)
+    monkeypatch.setattr(task, "_solve_grazing", lambda *_: _fake_grazing(threshold))
     found = min_pitch(pitches=(0.44, 0.45, 0.46, 0.47, 0.48), bisect=bisect, workers=workers)
     assert len(certified) == len(set(certified))  # nothing twice
     assert found.above.pitch == threshold + 1e-6 and found.below.pitch == threshold - 1e-6
@@ -326,26 +324,43 @@ def test_the_pair_is_never_wider_than_nine_tenths_of_the_tolerance():
 
 def test_a_pool_given_is_used_and_none_is_started(monkeypatch):
     """min_pitch certifies in the caller's open pool (q3 then computes a figure's data in
-    it) and starts none of its own."""
+    it): the sweep and the search's first round go there, the checks are certified here,
+    no pool of its own is started and the caller's is not shut down."""
     import solvers.tasks.min_pitch as task
 
-    threshold, given = 0.4503374, object()
-    pools: list[object] = []
+    class Given:
+        def shutdown(self, *_, **__):
+            raise AssertionError("min_pitch shut the caller's pool down")
 
-    def approaches(chosen, *_, pool=None, **__):
-        pools.append(pool)
+    threshold, given = 0.4503374, Given()
+    pools: list[tuple[str, object]] = []
+
+    def approaches(chosen):
         return [fake(p, p > threshold, max(p - threshold, 0.0)) for p in chosen]
+
+    def here(chosen, *_, pool=None, **__):
+        pools.append(("examine_many", pool))
+        return approaches(chosen)
+
+    def later(chosen, *args):
+        pools.append(("examine_later", args[-1]))
+        found = approaches(chosen)
+        return lambda: found
 
     def refuse(_):
         raise AssertionError("min_pitch started a pool of its own")
 
-    grazing = {"pitch": threshold, "t": 216.3, "contact": None, "head_radius": 4.57}
-    grazing |= {"head_polar_angle": 63.8, "at_end": False, "nlp": {}}
     monkeypatch.setattr(task, "certifying_pool", refuse)
-    monkeypatch.setattr(task, "examine_many", approaches)
-    monkeypatch.setattr(task, "examine_later", lambda p, *_: (lambda found: lambda: found)(
-        approaches(p, pool=given)))  # fmt: skip
-    monkeypatch.setattr(task, "_solve_grazing", lambda *_: grazing)
+    monkeypatch.setattr(task, "examine_many", here)
+    monkeypatch.setattr(task, "examine_later", later)
+    monkeypatch.setattr(task, "_solve_grazing", lambda *_: _fake_grazing(threshold))
     found = min_pitch(pitches=(0.44, 0.45, 0.46, 0.47, 0.48), bisect=True, pool=given)
-    assert pools[0] is given  # the sweep
+    # the sweep, the first round (a worker), the checks (here)
+    assert pools == [("examine_many", given), ("examine_later", given), ("examine_many", None)]
     assert found.bisection[0] < threshold < found.bisection[1]
+
+
+def _fake_grazing(threshold: float) -> dict:
+    """What _solve_grazing returns, for a contact at ``threshold`` (numbers of the contest)."""
+    grazing = {"pitch": threshold, "t": 216.3, "contact": None, "head_radius": 4.57}
+    return grazing | {"head_polar_angle": 63.8, "at_end": False, "nlp": {}}

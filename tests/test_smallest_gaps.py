@@ -47,10 +47,22 @@ def test_the_approach_ends_with_the_head_on_the_disc() -> None:
     the smallest gap there that of every pair."""
     from experiments.smallest_gaps import approach_gaps
 
-    radius, gaps = approach_gaps(0.5, 4.5, 16.0, 1.0, CONTEST_DRAGON)
+    end = approach_end(0.5, 4.5, 16.0, 1.0)
+    radius, gaps = approach_gaps(0.5, 16.0, 1.0, CONTEST_DRAGON, end)
     assert radius.shape == gaps.shape and radius.size == 2001
     assert radius[-1] == pytest.approx(4.5, abs=1e-9)
     assert np.all(np.diff(radius) < 0)  # coiling in
     motion = spiral_motion(0.5, 1.0, 2 * math.pi * 16, CONTEST_DRAGON)
-    end = approach_end(0.5, 4.5, 16.0, 1.0)
     assert gaps[-1] <= _every_pair(motion, CONTEST_DRAGON, np.array([end]))[0] + 1e-12
+
+
+def test_the_gaps_module_loads_neither_matplotlib_nor_casadi() -> None:
+    """It runs in q3's certifying worker while the figures are drawn: a fresh interpreter
+    that imports it has loaded neither."""
+    import subprocess
+    import sys
+
+    probe = "import sys, experiments.smallest_gaps as g; print(*(m in sys.modules for m in ("
+    probe += "'matplotlib', 'casadi')))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]

@@ -23,7 +23,7 @@ for the whole chain costs about 55 ms however few its times (it traces the handl
 S-curve and the out-spiral one by one), so the refinement rounds compute their points in
 fewer, larger calls. On the contest, medians of 5 runs: 19 calls and 1.81 s with the
 default 256, 14 calls and 1.51 s with 4096 (the shortest curve's: 1.92 s and 1.82 s), the
-same evaluations and the same certificate; 16384 took 2.33 s."""
+same points and the same certificate; 16384 took 2.33 s."""
 
 
 class ContactError(RuntimeError):

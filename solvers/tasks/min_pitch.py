@@ -23,9 +23,10 @@ The certificates of different pitches are independent, so they are computed
 together (:func:`solvers.independent.certificate.certify_many`, which shares
 the reference solver's calls among them) and shared between this process and
 ``workers - 1`` worker processes. The search's first round depends on the sweep
-alone, so a worker certifies it while the NLP is solved; the certificates at
-p* +- 1e-6 m go with its next round. That decides only what is computed when:
-the search runs on the certificates' answers alone.
+alone, so a worker certifies it while this process solves the NLP and then
+certifies p* +- 1e-6 m (with one process, those go with the search's first
+round). That decides only what is computed when: the search runs on the
+certificates' answers alone.
 """
 
 from __future__ import annotations
@@ -404,16 +405,16 @@ def bracket_trials(state: BracketState, tol: float = BISECTION_TOL) -> list[floa
     likely error, the parabola's distance from the line; with only two free
     pitches (no parabola), four times the change of the estimate since the
     previous round, or a sixteenth of the bracket in the first; at least
-    ``tol / 10`` and at most ``0.45 tol``. Above it by what keeps the pair 0.9
-    ``tol`` wide, or by as much if that is more: a free pitch costs the
-    certificate about 1/sqrt(its nearest miss), so it is placed no nearer than it
-    must be. The pair is never wider than 0.9 ``tol``, so that every round can
-    close the bracket: the distance from the line overstates the parabola's own
-    error (on the contest 4.4e-7 m against 3.7e-9 m), and a pair as wide as it
-    needed a second round. Those
-    outside the bracket are left out; the midpoint instead (a bisection step) if
-    none is left, when there is no estimate inside the bracket, or when the last
-    two rounds did not halve it.
+    ``tol / 10`` and at most ``0.45 tol``. Above it by what makes the pair 0.9
+    ``tol`` wide: a free pitch costs the certificate about 1/sqrt(its nearest
+    miss), so it is placed no nearer than it must be. So every round can close
+    the bracket: the distance from the line overstates the parabola's own error
+    (on the contest 4.4e-7 m against 3.7e-9 m), and a pair that wide needed a
+    second round. The cap also holds for the line's estimates (two free
+    pitches), whose margin would otherwise be a sixteenth of a bracket of at
+    least 3.6e-6 m. Pitches outside the bracket are left out; the midpoint
+    instead (a bisection step) if none is left, when there is no estimate inside
+    the bracket, or when the last two rounds did not halve it.
     """
     low, high = state.low, state.high
     middle = [0.5 * (low + high)]
@@ -424,7 +425,7 @@ def bracket_trials(state: BracketState, tol: float = BISECTION_TOL) -> list[floa
     if error is None:
         error = (high - low) / 16 if state.estimate is None else 4 * abs(guess - state.estimate)
     margin = min(max(tol / 10, error), 0.45 * tol)
-    above = max(margin, 0.9 * tol - margin)
+    above = 0.9 * tol - margin  # >= margin
     return [p for p in (guess - margin, guess + above) if low < p < high] or middle
 
 
@@ -488,8 +489,8 @@ def min_pitch(
     certificates on the contest). The
     certificates are shared among ``workers`` processes, this one included
     (see :func:`certifying_pool`); 1 runs all in this process. A ``pool``
-    already open (:func:`certifying_pool`) is used instead, and stays open for
-    the caller's further work.
+    already open (:func:`certifying_pool`) is used instead of ``workers``, and
+    stays open for the caller's further work.
 
     Raises
     ------
