@@ -17,13 +17,6 @@ from solvers.tasks.turnaround import reference_curve
 RATE_MARGIN = 1.0
 """The certificate's rate inflation on the turnaround: the speeds kink where handles cross
 the path's joints, so the margin is wider than the spiral's 0.5."""
-MOTION_BATCH = 4096
-"""The certificate's ``motion_batch`` on the turnaround: a call of the independent solver
-for the whole chain costs about 55 ms however few its times (it traces the handles on the
-S-curve and the out-spiral one by one), so the refinement rounds compute their points in
-fewer, larger calls. On the contest, medians of 5 runs: 19 calls and 1.81 s with the
-default 256, 14 calls and 1.51 s with 4096 (the shortest curve's: 1.92 s and 1.82 s), the
-same points and the same certificate; 16384 took 2.33 s."""
 
 
 class ContactError(RuntimeError):
@@ -44,7 +37,7 @@ def turnaround_clearance(
         If the certificate proves a contact (the message names the pair and the moment).
     """
     motion = turnaround_reference.motion(reference_curve(geometry), dragon.link_lengths, head_speed)
-    settings = CertificateSettings(rate_margin=RATE_MARGIN, motion_batch=MOTION_BATCH)
+    settings = CertificateSettings(rate_margin=RATE_MARGIN)
     found = certify(motion, dragon, float(window[0]), float(window[1]), settings)
     if found.contact:
         raise ContactError(
