@@ -226,6 +226,35 @@ def test_the_estimate_is_the_parabola_and_its_error_the_line_s_distance():
     assert nan == (None, None)
 
 
+def _fake_task(monkeypatch, threshold: float) -> list[tuple]:
+    """Replace min_pitch's certificates and NLP by fakes: free above ``threshold``, the
+    nearest miss growing 1 m per m. Returns the log of what is certified where, in order:
+    ("examine_many", pool, pitches), ("examine_later", pool, pitches) when a worker is
+    given pitches, and ("awaited",) when its answers are asked for."""
+    import solvers.tasks.min_pitch as task
+
+    log: list[tuple] = []
+
+    def approaches(pitches):
+        return [fake(p, p > threshold, max(p - threshold, 0.0)) for p in pitches]
+
+    def here(chosen, *_, pool=None, **__):
+        log.append(("examine_many", pool, list(chosen)))
+        return approaches(chosen)
+
+    def later(chosen, *args):
+        log.append(("examine_later", args[-1], list(chosen)))
+        found = approaches(chosen)
+        return lambda: log.append(("awaited",)) or found
+
+    grazing = {"pitch": threshold, "t": 216.3, "contact": None, "head_radius": 4.57}
+    grazing |= {"head_polar_angle": 63.8, "at_end": False, "nlp": {}}
+    monkeypatch.setattr(task, "examine_many", here)
+    monkeypatch.setattr(task, "examine_later", later)
+    monkeypatch.setattr(task, "_solve_grazing", lambda *_: grazing)
+    return log
+
+
 @pytest.mark.parametrize(("workers", "bisect"), [(2, True), (1, True), (2, False), (1, False)])
 def test_every_pitch_is_certified_once_and_the_checks_always(monkeypatch, workers, bisect):
     """min_pitch's orchestration with fake certificates (free above 0.4503374 m, nearest
@@ -236,35 +265,18 @@ def test_every_pitch_is_certified_once_and_the_checks_always(monkeypatch, worker
     import solvers.tasks.min_pitch as task
 
     threshold = 0.4503374
-    certified: list[float] = []
-    events: list[tuple] = []  # ("worker", pitches), ("here", pitches), ("awaited",)
-
-    def approaches(pitches):
-        certified.extend(pitches)
-        return [fake(p, p > threshold, max(p - threshold, 0.0)) for p in pitches]
-
-    def here(chosen, *_, pool=None, **__):
-        if pool is None:
-            events.append(("here", list(chosen)))
-        return approaches(chosen)
-
-    early: list[list[float]] = []
-
-    def later(pitches, *_):
-        early.append(list(pitches))
-        events.append(("worker", list(pitches)))
-        found = approaches(pitches)
-        return lambda: events.append(("awaited",)) or found
+    log = _fake_task(monkeypatch, threshold)
+    opened: list[object] = []
 
     @contextmanager
     def pool(n):
-        yield object() if n > 1 else None
+        opened.append(object() if n > 1 else None)
+        yield opened[-1]
 
     monkeypatch.setattr(task, "certifying_pool", pool)
-    monkeypatch.setattr(task, "examine_many", here)
-    monkeypatch.setattr(task, "examine_later", later)
-    monkeypatch.setattr(task, "_solve_grazing", lambda *_: _fake_grazing(threshold))
     found = min_pitch(pitches=(0.44, 0.45, 0.46, 0.47, 0.48), bisect=bisect, workers=workers)
+    certified = [p for entry in log if len(entry) == 3 for p in entry[2]]
+    early = [entry[2] for entry in log if entry[0] == "examine_later"]
     assert len(certified) == len(set(certified))  # nothing twice
     assert found.above.pitch == threshold + 1e-6 and found.below.pitch == threshold - 1e-6
     assert found.above.feasible and not found.below.feasible
@@ -279,7 +291,8 @@ def test_every_pitch_is_certified_once_and_the_checks_always(monkeypatch, worker
     assert early == ([searched[:2]] if workers > 1 else [])
     if workers > 1:  # the checks are certified here between the worker's start and its end
         pair = [threshold + 1e-6, threshold - 1e-6]
-        assert events == [("worker", searched[:2]), ("here", pair), ("awaited",)]
+        after_sweep = [("examine_later", opened[0], searched[:2]), ("examine_many", None, pair)]
+        assert log[1:] == [*after_sweep, ("awaited",)]
 
 
 @pytest.mark.parametrize(
@@ -332,35 +345,14 @@ def test_a_pool_given_is_used_and_none_is_started(monkeypatch):
         def shutdown(self, *_, **__):
             raise AssertionError("min_pitch shut the caller's pool down")
 
-    threshold, given = 0.4503374, Given()
-    pools: list[tuple[str, object]] = []
-
-    def approaches(chosen):
-        return [fake(p, p > threshold, max(p - threshold, 0.0)) for p in chosen]
-
-    def here(chosen, *_, pool=None, **__):
-        pools.append(("examine_many", pool))
-        return approaches(chosen)
-
-    def later(chosen, *args):
-        pools.append(("examine_later", args[-1]))
-        found = approaches(chosen)
-        return lambda: found
-
     def refuse(_):
         raise AssertionError("min_pitch started a pool of its own")
 
+    threshold, given = 0.4503374, Given()
+    log = _fake_task(monkeypatch, threshold)
     monkeypatch.setattr(task, "certifying_pool", refuse)
-    monkeypatch.setattr(task, "examine_many", here)
-    monkeypatch.setattr(task, "examine_later", later)
-    monkeypatch.setattr(task, "_solve_grazing", lambda *_: _fake_grazing(threshold))
     found = min_pitch(pitches=(0.44, 0.45, 0.46, 0.47, 0.48), bisect=True, pool=given)
     # the sweep, the first round (a worker), the checks (here)
-    assert pools == [("examine_many", given), ("examine_later", given), ("examine_many", None)]
+    where = [entry[:2] for entry in log if len(entry) == 3]
+    assert where == [("examine_many", given), ("examine_later", given), ("examine_many", None)]
     assert found.bisection[0] < threshold < found.bisection[1]
-
-
-def _fake_grazing(threshold: float) -> dict:
-    """What _solve_grazing returns, for a contact at ``threshold`` (numbers of the contest)."""
-    grazing = {"pitch": threshold, "t": 216.3, "contact": None, "head_radius": 4.57}
-    return grazing | {"head_polar_angle": 63.8, "at_end": False, "nlp": {}}
