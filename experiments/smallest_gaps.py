@@ -12,13 +12,15 @@ import numpy as np
 
 from formulation.dragon import Dragon
 from solvers.independent import rectangles
-from solvers.independent.certificate import spiral_motion
+from solvers.independent.certificate import Motion, spiral_motion
 
 _BLOCK = 1 << 16
 """(pair, time) values :func:`smallest_gaps` computes at a time."""
 
 
-def smallest_gaps(motion, dragon: Dragon, times: np.ndarray, exact_below: float = 0.01):
+def smallest_gaps(
+    motion: Motion, dragon: Dragon, times: np.ndarray, exact_below: float = 0.01
+) -> np.ndarray:
     """Smallest signed distance over all non-adjacent pairs at each time (m).
 
     The separating-axis value (exact when benches overlap or touch, a lower

@@ -511,7 +511,7 @@ class PitchSearch:
     bisect: bool = field(
         default=True,
         metadata=spec(
-            "also search the pitch by the certificate alone, an independent check (~3 s)",
+            "also search the pitch by the certificate alone, an independent check (~1 s)",
             kind=bool,
         ),
     )
