@@ -198,6 +198,34 @@ def test_path_agrees_with_the_independent_one_and_is_unit_speed():
     assert np.array_equal(sample.s, u)
 
 
+def test_a_sample_on_one_piece_is_the_mixed_samples_entries(monkeypatch):
+    """The reference samples a call on one piece without masks (the chain's usual call):
+    bit for bit the entries of one call over all four pieces, and on the NLP's path."""
+    g = s_curve(PITCH, RADIUS, RATIO)
+    curve = reference_curve(g)
+    evaluator = PathEvaluator(TurnaroundPath(g), TurnaroundPath(g).params)
+    entry, tangent_point, exit_ = 0.0, -curve.length1, -curve.length
+    pieces = [
+        np.linspace(entry, 30.0, 41),
+        np.linspace(tangent_point, entry, 41, endpoint=False),
+        np.linspace(exit_, tangent_point, 41, endpoint=False),
+        np.linspace(exit_ - 30.0, exit_, 41, endpoint=False),
+    ]
+    mixed = ref.tangents(curve, np.concatenate(pieces)), ref.points(curve, np.concatenate(pieces))
+
+    def split(*args):
+        raise AssertionError("a sample on one piece was split into pieces")
+
+    monkeypatch.setattr(ref, "_pieces", split)
+    for k, u in enumerate(pieces):
+        alone = ref.tangents(curve, u), ref.points(curve, u)
+        for whole, part in zip((*mixed[0], *mixed[1]), (*alone[0], *alone[1]), strict=True):
+            np.testing.assert_array_equal(part, whole[41 * k : 41 * (k + 1)])
+        sample = evaluator(u)
+        assert np.max(np.hypot(sample.x - alone[1][0], sample.y - alone[1][1])) <= 1e-12
+        assert np.max(np.hypot(sample.dx_du - alone[0][0], sample.dy_du - alone[0][1])) <= 1e-12
+
+
 def test_spiral_inversion_reaches_machine_precision():
     """From the smallest entry angle to ~10^6 m out, for any pitch: theta(s(theta)) = theta."""
     theta = np.geomspace(MIN_ENTRY_THETA, 2e4, 5001)

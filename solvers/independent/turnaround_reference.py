@@ -343,14 +343,22 @@ def _sample_near(
 
     ``near`` (the shape of ``u``) holds polar angles close to the spiral's at each
     ``u`` where known, NaN elsewhere: the angles of a nearby sample, which start
-    the inversion (:func:`_spiral_angle`). When every ``u`` is on one spiral (most
-    calls of the chain) the pieces are not masked; empty pieces are skipped.
+    the inversion (:func:`_spiral_angle`). When every ``u`` is on one piece (most
+    calls of the chain: a spiral, or one arc near the S-curve) the pieces are not
+    masked; empty pieces are skipped.
     """
     u = np.asarray(u, float)
-    if u.size and u.min() >= 0:
-        return _spiral_sample(curve, curve.s_entry + u, 1.0, near)
-    if u.size and u.max() < -curve.length:
-        return _spiral_sample(curve, curve.s_exit - u - curve.length, -1.0, near)
+    if u.size:
+        lo, hi = u.min(), u.max()
+        if lo >= 0:
+            return _spiral_sample(curve, curve.s_entry + u, 1.0, near)
+        if hi < -curve.length:
+            return _spiral_sample(curve, curve.s_exit - u - curve.length, -1.0, near)
+        # One arc only (as _pieces would split it): most calls near the S-curve
+        if lo >= -curve.length1 and hi < 0:
+            return (*_arc_sample(curve, u, 1), np.full(u.shape, np.nan))
+        if lo >= -curve.length and hi < -curve.length1:
+            return (*_arc_sample(curve, u, 2), np.full(u.shape, np.nan))
     x, y, tx, ty = (np.empty(u.shape) for _ in range(4))
     theta = np.full(u.shape, np.nan)
     inward, first, second, outward = _pieces(curve, u)
@@ -360,18 +368,23 @@ def _sample_near(
         s = curve.s_exit - u[mask] - curve.length if shift else curve.s_entry + u[mask]
         start = None if near is None else near[mask]
         x[mask], y[mask], tx[mask], ty[mask], theta[mask] = _spiral_sample(curve, s, sign, start)
-    for mask, which, centre, r, turn in (
-        (first, 1, curve.centre1, curve.r1, curve.turn1),
-        (second, 2, curve.centre2, curve.r2, curve.turn2),
-    ):
-        if not mask.any():
-            continue
-        phi = _arc_angle(curve, u[mask], which)
-        x[mask] = centre[0] + r * np.cos(phi)
-        y[mask] = centre[1] + r * np.sin(phi)
-        sense = -np.sign(turn)  # u runs against the arc's sense of travel
-        tx[mask], ty[mask] = -sense * np.sin(phi), sense * np.cos(phi)
+    for mask, which in ((first, 1), (second, 2)):
+        if mask.any():
+            x[mask], y[mask], tx[mask], ty[mask] = _arc_sample(curve, u[mask], which)
     return x, y, tx, ty, theta
+
+
+def _arc_sample(curve: SCurve, u: np.ndarray, which: int) -> tuple[np.ndarray, ...]:
+    """Points and unit tangents dp/du at ``u``, all on arc ``which`` (1 or 2)."""
+    centre, r, turn = (
+        (curve.centre1, curve.r1, curve.turn1)
+        if which == 1
+        else (curve.centre2, curve.r2, curve.turn2)
+    )
+    phi = _arc_angle(curve, u, which)
+    c, s = np.cos(phi), np.sin(phi)
+    sense = -np.sign(turn)  # u runs against the arc's sense of travel
+    return centre[0] + r * c, centre[1] + r * s, -sense * s, sense * c
 
 
 def points(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
