@@ -212,6 +212,14 @@ def test_a_sample_on_one_piece_is_the_mixed_samples_entries(monkeypatch):
         np.linspace(exit_ - 30.0, exit_, 41, endpoint=False),
     ]
     mixed = ref.tangents(curve, np.concatenate(pieces)), ref.points(curve, np.concatenate(pieces))
+    # A call reaching a joint from below is on two pieces: split, as the mixed call splits it
+    for u in (np.array([-1.0, entry]), np.array([tangent_point - 1.0, tangent_point])):
+        together = (*ref.tangents(curve, u), *ref.points(curve, u))
+        apart = [
+            (*ref.tangents(curve, u[i : i + 1]), *ref.points(curve, u[i : i + 1])) for i in (0, 1)
+        ]
+        for k, whole in enumerate(together):
+            np.testing.assert_array_equal(whole, [apart[0][k][0], apart[1][k][0]])
 
     def split(*args):
         raise AssertionError("a sample on one piece was split into pieces")

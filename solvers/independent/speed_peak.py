@@ -57,7 +57,7 @@ ZOOM_POINTS = 401
 Few levels of many samples: most of a chain solve's work is per handle, not
 per time (8 links: 2.8 ms for 401 times, 1.7 ms for 41), so half as many levels
 of 401 samples reach the resolution sooner than levels of 41 (an 8-bench design
-run, one each: 29 s against 23 s)."""
+run, one each: 23 s with 401, 29 s with 41)."""
 FD_STEP = 1e-4
 """Time step (s) of the central finite differences."""
 
