@@ -302,12 +302,6 @@ def _pieces(curve: SCurve, u: np.ndarray):
     return inward, first, second, outward
 
 
-def _arc_angle(curve: SCurve, u: np.ndarray, which: int) -> np.ndarray:
-    if which == 1:
-        return curve.start1 + (-u / curve.r1) * np.sign(curve.turn1)
-    return curve.start2 + ((-u - curve.length1) / curve.r2) * np.sign(curve.turn2)
-
-
 def _spiral_sample(
     curve: SCurve, s: np.ndarray, sign: float, near: np.ndarray | None = None
 ) -> tuple[np.ndarray, ...]:
@@ -376,12 +370,12 @@ def _sample_near(
 
 def _arc_sample(curve: SCurve, u: np.ndarray, which: int) -> tuple[np.ndarray, ...]:
     """Points and unit tangents dp/du at ``u``, all on arc ``which`` (1 or 2)."""
-    centre, r, turn = (
-        (curve.centre1, curve.r1, curve.turn1)
-        if which == 1
-        else (curve.centre2, curve.r2, curve.turn2)
-    )
-    phi = _arc_angle(curve, u, which)
+    if which == 1:
+        centre, r, turn, start, along = curve.centre1, curve.r1, curve.turn1, curve.start1, -u
+    else:
+        centre, r, turn, start = curve.centre2, curve.r2, curve.turn2, curve.start2
+        along = -u - curve.length1
+    phi = start + (along / r) * np.sign(turn)  # along: the arc length from the arc's start
     c, s = np.cos(phi), np.sin(phi)
     sense = -np.sign(turn)  # u runs against the arc's sense of travel
     return centre[0] + r * c, centre[1] + r * s, -sense * s, sense * c
