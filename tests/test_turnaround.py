@@ -234,6 +234,57 @@ def test_a_sample_on_one_piece_is_the_mixed_samples_entries(monkeypatch):
         assert np.max(np.hypot(sample.dx_du - alone[0][0], sample.dy_du - alone[0][1])) <= 1e-12
 
 
+def _counted_chain(monkeypatch, curve, links, t):
+    """Handle positions at moment t, and how many times the tracing sampled the path."""
+    count, sample = [0], ref._distance_and_slope
+
+    def counted(*args):
+        count[0] += 1
+        return sample(*args)
+
+    monkeypatch.setattr(ref, "_distance_and_slope", counted)
+    try:
+        return ref.chain(curve, links, np.array([t]), 1.0)[:, 0], count[0]
+    finally:
+        monkeypatch.setattr(ref, "_distance_and_slope", sample)
+
+
+@pytest.mark.parametrize("t", [pytest.param(4.202549, marks=pytest.mark.slow), 4.20255])
+def test_tracing_near_a_fold_finds_the_first_root_in_few_steps(monkeypatch, t):
+    """On the disc of radius 2.2 m (k = 1) handle 1 jumps near t = 4.20255 s: f = |p(w) - p(u)|
+    grazes d there. The first root, found independently (the NLP's path sampled every
+    0.11 mm, then brentq), is the chain's to 1e-9 m; the tracing takes under 100 samples,
+    where the gap alone takes over 6,000 just before the graze and fails (10,000 steps) at it."""
+    from scipy.optimize import brentq
+
+    g = s_curve(PITCH, 2.2, 1.0)
+    curve = reference_curve(g)
+    links = Dragon(n_benches=2).link_lengths[:1]
+    d = float(links[0])
+    u, samples = _counted_chain(monkeypatch, curve, links, t)
+    assert u[0] == -t and samples < 100
+
+    evaluator = PathEvaluator(TurnaroundPath(g), TurnaroundPath(g).params)
+    head = evaluator(np.array([u[0]]))
+
+    def f(w):
+        sample = evaluator(np.atleast_1d(w))
+        return np.hypot(sample.x - head.x[0], sample.y - head.y[0]) - d
+
+    w = np.linspace(u[0] + d, u[0] + d + 11.0, 100_001)
+    k = int(np.argmax(f(w) >= 0))  # the first sample at or beyond d
+    first = brentq(lambda v: float(f(v)[0]), w[k - 1], w[k], xtol=1e-14)
+    assert abs(u[1] - first) <= 1e-9, (u[1], first)
+
+    monkeypatch.setattr(ref, "_PLAIN_TRACE", 10**9)
+    try:
+        plain, plain_samples = _counted_chain(monkeypatch, curve, links, t)
+    except RuntimeError as error:
+        assert "did not reach the nearest root in 10000 steps" in str(error)
+    else:
+        assert plain_samples > 6000 and abs(plain[1] - u[1]) <= 1e-12
+
+
 def test_spiral_inversion_reaches_machine_precision():
     """From the smallest entry angle to ~10^6 m out, for any pitch: theta(s(theta)) = theta."""
     theta = np.geomspace(MIN_ENTRY_THETA, 2e4, 5001)

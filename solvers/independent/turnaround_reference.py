@@ -62,6 +62,15 @@ the gap is <= c^2 / (4K) the first root lies there, is the only one, and Newton'
 method from lo converges to it. This holds across the joints as well: the
 tangent is continuous there, only the curvature jumps.
 
+Near a fold of the chain f meets d almost tangentially, and the gap shrinks as
+the square of the distance to the root: the tracing creeps (hundreds of steps,
+or thousands before a fold is declared). After :data:`_PLAIN_TRACE` steps a step
+also uses the curvature bound: while f >= d/2 (for at most d/2 - gap, since f is
+1-Lipschitz), f(lo + h) <= f(lo) + c h + K h^2 / 2, which stays below d for h
+below the positive root h_K of K h^2 / 2 + c h = gap. The step is the larger
+of the gap and min(h_K, d/2 - gap); near a double root h_K is a fixed fraction
+of the distance to it, so the approach is geometric instead of creeping.
+
 Behind a handle on the in-spiral (u >= 0) the path is the in-spiral further
 out, so once every entry of a handle is there the rest of the chain is the
 spiral's: it is solved in polar angles by the Task 1 reference solver
@@ -103,9 +112,14 @@ __all__ = [
 
 _MAX_NEWTON = 100
 _MAX_TRACE = 10_000
+_PLAIN_TRACE = 20
+"""Sphere-tracing steps by the gap alone; later steps also use the curvature bound (module
+docstring). Regular chains rarely need more: 97 of the 10,320 handle solves of an 8-bench
+design run did, and none of q4's or q5's, whose numbers are therefore unchanged by it."""
 _STALLED_TRACE = 1e-13
-"""m: when every unsafe entry's tracing step is this small, the tracing has stalled at a
-double root (10,000 more steps would move it by less than 1e-9 m): the chain fails there."""
+"""m: when every unsafe entry's gap is this small, the tracing has stalled at a double root
+(10,000 more steps by the gap would move it by less than 1e-9 m, and f is within this of d
+there, a graze to rounding): the chain fails there."""
 _ROOT_TOL = 1e-12  # m, accepted |f - d| at a handle
 _NEWTON_STEP_TOL = 1e-12  # m: a Newton step this small ends the iteration (quadratic rate)
 _PREDICTED_RESIDUAL = 1e-13
@@ -404,6 +418,18 @@ def _distance_and_slope(
     return f, (dx * tx + dy * ty) / f, (qx, qy, tx, ty), theta
 
 
+def _bounded_step(gap: np.ndarray, slope: np.ndarray, d: float, bound: float) -> np.ndarray:
+    """The larger safe tracing step: the gap, or the curvature bound's (module docstring).
+
+    h_K = 2 gap / (c + sqrt(c^2 + 2 K gap)) is the positive root of K h^2 / 2 + c h = gap,
+    written without cancellation; it is used only as far as f stays >= d/2.
+    """
+    with np.errstate(invalid="ignore", divide="ignore"):
+        h = 2 * gap / (slope + np.sqrt(slope * slope + 2 * bound * gap))
+    h = np.where(gap > 0, h, 0.0)  # 0 / 0 where a root is met with slope <= 0
+    return np.maximum(gap, np.minimum(h, 0.5 * d - gap))
+
+
 def _next_handle(
     curve: SCurve,
     u: np.ndarray,
@@ -427,7 +453,7 @@ def _next_handle(
     # residual would come out the same at every step.
     moving = np.arange(lo.size)
     fm, slope_m = f, slope
-    for _ in range(max_trace):
+    for steps in range(max_trace):
         gap = np.maximum(d - fm, 0.0)
         safe = (slope_m > 0) & (gap <= 0.5 * d) & (gap <= slope_m * slope_m / (4 * bound))
         if safe.all():
@@ -435,7 +461,7 @@ def _next_handle(
         moving, gap = moving[~safe], gap[~safe]
         if (gap <= _STALLED_TRACE).all():
             break  # no entry can move any more: a double root (a fold of the chain)
-        lo[moving] += gap
+        lo[moving] += gap if steps < _PLAIN_TRACE else _bounded_step(gap, slope_m[~safe], d, bound)
         fm, slope_m, _, theta[moving] = _distance_and_slope(
             curve, lo[moving], px[moving], py[moving], theta[moving]
         )
