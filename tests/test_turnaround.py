@@ -249,40 +249,84 @@ def _counted_chain(monkeypatch, curve, links, t):
         monkeypatch.setattr(ref, "_distance_and_slope", sample)
 
 
-@pytest.mark.parametrize("t", [pytest.param(4.202549, marks=pytest.mark.slow), 4.20255])
-def test_tracing_near_a_fold_finds_the_first_root_in_few_steps(monkeypatch, t):
-    """On the disc of radius 2.2 m (k = 1) handle 1 jumps near t = 4.20255 s: f = |p(w) - p(u)|
-    grazes d there. The first root, found independently (the NLP's path sampled every
-    0.11 mm, then brentq), is the chain's to 1e-9 m; the tracing takes under 100 samples,
-    where the gap alone takes over 6,000 just before the graze and fails (10,000 steps) at it."""
+GRAZE = 4.202549969820469
+"""s: on the disc of radius 2.2 m (k = 1) f = |p(w) - p(u)| behind the head grazes d here, a
+double root to rounding; before it handle 1 is 13 m back, after it 0.3 m (it jumps)."""
+
+
+def _graze_setup():
+    """The radius-2.2 m curve (the reference's), the head's link, its length d, and the
+    first root of f = d behind a head at u: the NLP's path sampled every 0.11 mm, then brentq
+    (independent of the reference and its tracing)."""
     from scipy.optimize import brentq
 
     g = s_curve(PITCH, 2.2, 1.0)
-    curve = reference_curve(g)
     links = Dragon(n_benches=2).link_lengths[:1]
     d = float(links[0])
-    u, samples = _counted_chain(monkeypatch, curve, links, t)
-    assert u[0] == -t and samples < 100
-
     evaluator = PathEvaluator(TurnaroundPath(g), TurnaroundPath(g).params)
-    head = evaluator(np.array([u[0]]))
 
-    def f(w):
-        sample = evaluator(np.atleast_1d(w))
-        return np.hypot(sample.x - head.x[0], sample.y - head.y[0]) - d
+    def first_root(u: float) -> tuple[float, callable]:
+        head = evaluator(np.array([u]))
 
-    w = np.linspace(u[0] + d, u[0] + d + 11.0, 100_001)
-    k = int(np.argmax(f(w) >= 0))  # the first sample at or beyond d
-    first = brentq(lambda v: float(f(v)[0]), w[k - 1], w[k], xtol=1e-14)
+        def f(w):
+            sample = evaluator(np.atleast_1d(w))
+            dx, dy = sample.x - head.x[0], sample.y - head.y[0]
+            return np.hypot(dx, dy) - d, (dx * sample.dx_du + dy * sample.dy_du) / np.hypot(dx, dy)
+
+        w = np.linspace(u + d, u + d + 11.0, 100_001)
+        k = int(np.argmax(f(w)[0] >= 0))  # the first sample at or beyond d
+        return brentq(lambda v: float(f(v)[0][0]), w[k - 1], w[k], xtol=1e-14), f
+
+    return reference_curve(g), links, d, first_root
+
+
+@pytest.mark.parametrize("t", [pytest.param(4.202549, marks=pytest.mark.slow), 4.20255])
+def test_tracing_near_a_fold_finds_the_first_root_in_few_steps(monkeypatch, t):
+    """Just before and just after the graze (:data:`GRAZE`): the chain's handle 1 is the first
+    root to 1e-9 m, in under 100 samplings, where the gap alone takes over 6,000 before the
+    graze (to the same root, 1e-12 m) and gives up after 10,000 steps just after it."""
+    curve, links, _, first_root = _graze_setup()
+    u, samples = _counted_chain(monkeypatch, curve, links, t)
+    first, _ = first_root(-t)
+    assert u[0] == -t and samples < 100
     assert abs(u[1] - first) <= 1e-9, (u[1], first)
 
     monkeypatch.setattr(ref, "_PLAIN_TRACE", 10**9)
-    try:
+    if t < GRAZE:
         plain, plain_samples = _counted_chain(monkeypatch, curve, links, t)
-    except RuntimeError as error:
-        assert "did not reach the nearest root in 10000 steps" in str(error)
-    else:
         assert plain_samples > 6000 and abs(plain[1] - u[1]) <= 1e-12
+    else:
+        with pytest.raises(RuntimeError, match="did not reach the nearest root in 10000 steps"):
+            _counted_chain(monkeypatch, curve, links, t)
+
+
+def test_tracing_stalls_at_the_graze_alone_or_among_other_moments():
+    """At the graze the tracing stalls at the double root (it does not step past it on
+    rounding): the same error for the moment alone and inside a batch of regular ones."""
+    curve, links, _, _ = _graze_setup()
+    for times in ([GRAZE], [4.2, GRAZE, 4.21]):
+        with pytest.raises(RuntimeError, match=r"stalled at a double root \(\|f - d\| <= 1e-13"):
+            ref.chain(curve, links, np.array(times), 1.0)
+
+
+def test_the_bounded_tracing_step_never_passes_the_first_root():
+    """From random points short of handle 1's first root, around the graze: the step that the
+    curvature bound allows ends short of the root (found independently), and where it is
+    longer than the gap, f stays below d all along it (the NLP's path, sampled densely)."""
+    curve, _, d, first_root = _graze_setup()
+    bound = 2 / d + curve.max_curvature
+    rng = np.random.default_rng(7)
+    longer = 0
+    for t in (4.2024, 4.20254, 4.20256, 4.2027):
+        root, f = first_root(-t)
+        lo = -t + d + rng.uniform(0.0, 1.0, 40) ** 2 * (root + t - d)  # many close to -t + d
+        value, slope = f(lo)
+        step = ref._bounded_step(-value, slope, d, bound)
+        assert np.all(step >= -value) and np.all(lo + step <= root), (t, root)
+        for start, h in zip(lo[step > -value], step[step > -value], strict=True):
+            assert f(np.linspace(start, start + h, 2001))[0].max() < 0
+            longer += 1
+    assert longer >= 40  # the bound, not the gap, set most of these steps
 
 
 def test_spiral_inversion_reaches_machine_precision():

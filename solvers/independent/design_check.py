@@ -134,8 +134,9 @@ _EXACT_CHUNK = 20_000
 """Entries per call of the exact polygon distance in :func:`near_pairs` (bounds the memory)."""
 _JUMP_TRACE = 1000
 """Sphere-tracing steps per handle inside a suspected jump: a chain that needs more is
-at a fold (regular chains at ratios up to 60 need under 2,000 steps in all, Newton's
-included, over a whole passage; those the design admits, under 25)."""
+at a fold (measured when every step was the gap's: regular chains at ratios up to 60 needed
+under 2,000 steps in all, Newton's included, over a whole passage; those the design admits,
+under 25. The curvature bound's steps after the first 20 only lower these counts)."""
 _WINDOW_STEPS = 1000
 _PROBLEMS = ("shortest", "fastest")
 
@@ -569,7 +570,7 @@ def _bisect_jump(curve, links, handle: int, lo: float, hi: float) -> Jump | None
     ------
     RuntimeError
         If the chain solver fails inside: near a fold the nearest root becomes a
-        double root, which the solver cannot reach (the message says where).
+        double root, at which the tracing stalls (the message says where).
     """
 
     def state(t: float) -> tuple[float, float]:

@@ -62,14 +62,16 @@ the gap is <= c^2 / (4K) the first root lies there, is the only one, and Newton'
 method from lo converges to it. This holds across the joints as well: the
 tangent is continuous there, only the curvature jumps.
 
-Near a fold of the chain f meets d almost tangentially, and the gap shrinks as
-the square of the distance to the root: the tracing creeps (hundreds of steps,
-or thousands before a fold is declared). After :data:`_PLAIN_TRACE` steps a step
-also uses the curvature bound: while f >= d/2 (for at most d/2 - gap, since f is
-1-Lipschitz), f(lo + h) <= f(lo) + c h + K h^2 / 2, which stays below d for h
-below the positive root h_K of K h^2 / 2 + c h = gap. The step is the larger
-of the gap and min(h_K, d/2 - gap); near a double root h_K is a fixed fraction
-of the distance to it, so the approach is geometric instead of creeping.
+Near a fold of the chain f grazes d: the gap becomes tiny where no root is near
+(f has a maximum just below d), or shrinks as the square of the distance to a
+double root, and the tracing creeps (hundreds of steps, or thousands before it
+gives up). After :data:`_PLAIN_TRACE` steps a step also uses the curvature bound:
+while f >= d/2 (for at most d/2 - gap, since f is 1-Lipschitz),
+f(lo + h) <= f(lo) + c h + K h^2 / 2, which stays below d for h below the
+positive root h_K of K h^2 / 2 + c h = gap. The step is the larger of the gap
+and min(h_K, d/2 - gap): about sqrt(2 gap / K) where c is small, so a graze is
+crossed in a few steps, and near a double root a step covers a fraction of
+about sqrt(|f''| / K) of the distance left, so the approach is geometric.
 
 Behind a handle on the in-spiral (u >= 0) the path is the in-spiral further
 out, so once every entry of a handle is there the rest of the chain is the
@@ -118,8 +120,9 @@ docstring). Regular chains rarely need more: 97 of the 10,320 handle solves of a
 design run did, and none of q4's or q5's, whose numbers are therefore unchanged by it."""
 _STALLED_TRACE = 1e-13
 """m: when every unsafe entry's gap is this small, the tracing has stalled at a double root
-(10,000 more steps by the gap would move it by less than 1e-9 m, and f is within this of d
-there, a graze to rounding): the chain fails there."""
+(f within this of d: a graze to rounding, and 10,000 more steps by the gap would move it by
+less than 1e-9 m): the chain fails there. Such an entry only ever steps by its gap: the
+curvature bound's step from a gap this small is rounding's, and could cross the graze."""
 _ROOT_TOL = 1e-12  # m, accepted |f - d| at a handle
 _NEWTON_STEP_TOL = 1e-12  # m: a Newton step this small ends the iteration (quadratic rate)
 _PREDICTED_RESIDUAL = 1e-13
@@ -422,7 +425,9 @@ def _bounded_step(gap: np.ndarray, slope: np.ndarray, d: float, bound: float) ->
     """The larger safe tracing step: the gap, or the curvature bound's (module docstring).
 
     h_K = 2 gap / (c + sqrt(c^2 + 2 K gap)) is the positive root of K h^2 / 2 + c h = gap,
-    written without cancellation; it is used only as far as f stays >= d/2.
+    written without cancellation for c >= 0 (for c < 0 the denominator is still no smaller
+    than about 0.4 |c|: f <= d behind lo and f'' >= -kappa make gap >= c^2 / (2 kappa)); it
+    is used only as far as f stays >= d/2.
     """
     with np.errstate(invalid="ignore", divide="ignore"):
         h = 2 * gap / (slope + np.sqrt(slope * slope + 2 * bound * gap))
@@ -459,14 +464,20 @@ def _next_handle(
         if safe.all():
             break
         moving, gap = moving[~safe], gap[~safe]
-        if (gap <= _STALLED_TRACE).all():
-            break  # no entry can move any more: a double root (a fold of the chain)
-        lo[moving] += gap if steps < _PLAIN_TRACE else _bounded_step(gap, slope_m[~safe], d, bound)
+        stalled = gap <= _STALLED_TRACE
+        if stalled.all():
+            raise RuntimeError(
+                f"sphere tracing stalled at a double root (|f - d| <= {_STALLED_TRACE:g} m) "
+                f"after {steps} steps"
+            )
+        if steps >= _PLAIN_TRACE:  # a stalled entry keeps the gap: rounding would carry it past
+            gap = np.where(stalled, gap, _bounded_step(gap, slope_m[~safe], d, bound))
+        lo[moving] += gap
         fm, slope_m, _, theta[moving] = _distance_and_slope(
             curve, lo[moving], px[moving], py[moving], theta[moving]
         )
         f[moving], slope[moving] = fm, slope_m
-    if not safe.all():
+    else:
         raise RuntimeError(f"sphere tracing did not reach the nearest root in {max_trace} steps")
     w = lo
     for i in range(_MAX_NEWTON):
