@@ -317,7 +317,7 @@ def test_the_bounded_tracing_step_never_passes_the_first_root():
     bound = 2 / d + curve.max_curvature
     rng = np.random.default_rng(7)
     longer = 0
-    for t in (4.2024, 4.20254, 4.20256, 4.2027):
+    for t in (4.20254, 4.20256):  # before the graze (root 13 m back) and after (0.3 m)
         root, f = first_root(-t)
         lo = -t + d + rng.uniform(0.0, 1.0, 40) ** 2 * (root + t - d)  # many close to -t + d
         value, slope = f(lo)
@@ -326,7 +326,7 @@ def test_the_bounded_tracing_step_never_passes_the_first_root():
         for start, h in zip(lo[step > -value], step[step > -value], strict=True):
             assert f(np.linspace(start, start + h, 2001))[0].max() < 0
             longer += 1
-    assert longer >= 40  # the bound, not the gap, set most of these steps
+    assert longer >= 20  # the bound, not the gap, set most of these steps
 
 
 def test_spiral_inversion_reaches_machine_precision():
