@@ -242,11 +242,9 @@ def _counted_chain(monkeypatch, curve, links, t):
         count[0] += 1
         return sample(*args)
 
-    monkeypatch.setattr(ref, "_distance_and_slope", counted)
-    try:
+    with monkeypatch.context() as patched:
+        patched.setattr(ref, "_distance_and_slope", counted)
         return ref.chain(curve, links, np.array([t]), 1.0)[:, 0], count[0]
-    finally:
-        monkeypatch.setattr(ref, "_distance_and_slope", sample)
 
 
 GRAZE = 4.202549969820469

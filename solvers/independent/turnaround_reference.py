@@ -427,11 +427,10 @@ def _bounded_step(gap: np.ndarray, slope: np.ndarray, d: float, bound: float) ->
     h_K = 2 gap / (c + sqrt(c^2 + 2 K gap)) is the positive root of K h^2 / 2 + c h = gap,
     written without cancellation for c >= 0 (for c < 0 the denominator is still no smaller
     than about 0.4 |c|: f <= d behind lo and f'' >= -kappa make gap >= c^2 / (2 kappa)); it
-    is used only as far as f stays >= d/2.
+    is used only as far as f stays >= d/2. The gaps are those of entries not stalled
+    (> :data:`_STALLED_TRACE`), so the denominator is positive.
     """
-    with np.errstate(invalid="ignore", divide="ignore"):
-        h = 2 * gap / (slope + np.sqrt(slope * slope + 2 * bound * gap))
-    h = np.where(gap > 0, h, 0.0)  # 0 / 0 where a root is met with slope <= 0
+    h = 2 * gap / (slope + np.sqrt(slope * slope + 2 * bound * gap))
     return np.maximum(gap, np.minimum(h, 0.5 * d - gap))
 
 
@@ -471,7 +470,8 @@ def _next_handle(
                 f"after {steps} steps"
             )
         if steps >= _PLAIN_TRACE:  # a stalled entry keeps the gap: rounding would carry it past
-            gap = np.where(stalled, gap, _bounded_step(gap, slope_m[~safe], d, bound))
+            free = ~stalled
+            gap[free] = _bounded_step(gap[free], slope_m[~safe][free], d, bound)
         lo[moving] += gap
         fm, slope_m, _, theta[moving] = _distance_and_slope(
             curve, lo[moving], px[moving], py[moving], theta[moving]

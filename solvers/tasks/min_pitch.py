@@ -527,19 +527,16 @@ def min_pitch(
         started = time.perf_counter()
         checks = [grazing["pitch"] + PITCH_TOL, grazing["pitch"] - PITCH_TOL]
         certified: dict[float, Approach] = {}
-        waiting = list(checks)
         if ahead is not None:
             # the checks, here, while the worker finishes the first round
             here = examine_many(checks, radius, start_turn, head_speed, dragon)
             certified.update((a.pitch, a) for a in here)
-            waiting.clear()
             certified.update((a.pitch, a) for a in ahead())
 
         def examine_pitches(chosen: list[float]) -> list[Approach]:
             missing = [p for p in chosen if p not in certified]
             if missing or not chosen:  # the checks go with the first round to certify
-                missing += [p for p in waiting if p not in certified]
-                waiting.clear()
+                missing += [p for p in checks if p not in certified]
             if missing:
                 costs = [_cost(p, grazing["pitch"]) for p in missing]
                 certified.update((a.pitch, a) for a in examined(missing, costs=costs))
