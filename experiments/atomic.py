@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_write", "atomic_write_json", "atomic_write_text"]
+__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_json", "atomic_write_text"]
 
 _TEMP_ATTEMPTS = 100
 
@@ -141,6 +141,17 @@ def atomic_write_text(path: Path, text: str, encoding: str = "utf-8") -> Path:
             stream.write(text)
 
     return atomic_write(path, write)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (e.g. a PNG drawn in another process).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    return atomic_write(path, lambda tmp: tmp.write_bytes(data))
 
 
 def _json_default(obj: Any) -> Any:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import matplotlib
@@ -12,13 +13,26 @@ import numpy as np  # noqa: E402
 
 from experiments.atomic import atomic_write  # noqa: E402
 
+DPI = 120
+"""The resolution of every PNG figure (dots per inch)."""
 
-def save_figure(fig: plt.Figure, path: Path, dpi: int = 120) -> Path:
+
+def save_figure(fig: plt.Figure, path: Path, dpi: int = DPI) -> Path:
     """Save ``fig`` as PNG atomically and close it."""
     try:
         return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"))
     finally:
         plt.close(fig)
+
+
+def png_bytes(fig: plt.Figure, dpi: int = DPI) -> bytes:
+    """``fig`` as the PNG that :func:`save_figure` writes; the figure is closed."""
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)
+    return buffer.getvalue()
 
 
 def dragon_snapshots(
@@ -163,5 +177,33 @@ def gap_history_figure(
             ax.set_ylim(-60, 60)
             ax.set_title("zoom on the last turns")
     axes[0].set_title(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def pair_gaps_figure(
+    times: np.ndarray, gaps: dict[str, np.ndarray], contact: float, title: str
+) -> plt.Figure:
+    """Exact gaps of benches (mm) over time, one line per labelled pair; the contact marked.
+
+    Parameters
+    ----------
+    times
+        The times (s).
+    gaps
+        Each pair's label and its signed distance (m) at ``times``.
+    contact
+        The moment of the first contact (s), drawn dashed.
+    """
+    fig, ax = plt.subplots(figsize=(9, 4.2))
+    for label, gap in gaps.items():
+        ax.plot(times, 1000 * gap, lw=1.0, label=label)
+    ax.axhline(0.0, color="black", lw=0.6)
+    ax.axvline(contact, color="tab:red", ls="--", lw=0.8)
+    ax.set_ylim(-40, 60)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("exact gap (mm)")
+    ax.set_title(title)
+    ax.legend(fontsize=7, ncol=3, loc="upper right")
     fig.tight_layout()
     return fig

@@ -7,6 +7,8 @@ not depend on where they run.
 
 from __future__ import annotations
 
+import contextlib
+import importlib
 import multiprocessing as mp
 import os
 import time
@@ -34,19 +36,39 @@ _IN_POOL_WORKER = False
 """True in a process of a :func:`local_pool` (set by its initializer)."""
 
 
-def local_pool(workers: int) -> Executor:
+def local_pool(
+    workers: int, imports: tuple[str, ...] = (), ignore_sigint: bool = False
+) -> Executor:
     """A pool of ``workers`` fresh (spawned) processes, or this process alone for 1.
 
     Spawned rather than forked: CasADi and the BLAS threads do not survive a fork
-    safely, and a spawned worker imports only what its job needs. Inside a
-    worker of a pool the jobs run in that worker: the outer pool already keeps
-    the cores busy (``bench-dragon all`` runs q4, whose shortest curve would
-    otherwise get a process of its own, in such a worker).
+    safely, and a spawned worker imports only what its job needs, and the
+    modules ``imports`` as it starts. Inside a worker of a pool the jobs run in
+    that worker: the outer pool already keeps the cores busy (``bench-dragon
+    all`` runs q4, whose shortest curve would otherwise get a process of its
+    own, in such a worker).
     """
     if workers <= 1 or _IN_POOL_WORKER:
         return InProcess()
+    return _spawned(workers, imports)
+
+
+def side_process(imports: tuple[str, ...] = ()) -> Executor:
+    """One fresh (spawned) process beside this one, as :func:`local_pool` starts them.
+
+    This process alone on one core, or inside a worker of a pool.
+    """
+    if SIDE_BY_SIDE <= 1 or _IN_POOL_WORKER:
+        return InProcess()
+    return _spawned(1, imports)
+
+
+def _spawned(workers: int, imports: tuple[str, ...]) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(
-        max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_mark_worker
+        max_workers=workers,
+        mp_context=mp.get_context("spawn"),
+        initializer=_start_worker,
+        initargs=(imports,),
     )
 
 
@@ -72,6 +94,9 @@ def abandon(pool: Executor) -> None:
             worker.terminate()
 
 
-def _mark_worker() -> None:
+def _start_worker(imports: tuple[str, ...] = ()) -> None:
     global _IN_POOL_WORKER
     _IN_POOL_WORKER = True
+    for module in imports:
+        with contextlib.suppress(Exception):  # a job's own import says what is wrong
+            importlib.import_module(module)

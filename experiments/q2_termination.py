@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.atomic import atomic_write_json
-from experiments.figures import contact_figure, gap_history_figure, plt, save_figure
+from experiments.drawing import SideDrawing
 from experiments.progress import Progress
 from experiments.smallest_gaps import smallest_gaps
 from experiments.tables import table_handles, write_table
@@ -26,7 +26,7 @@ from formulation.paths import ArchimedeanSpiral
 from solvers.independent import rectangles
 from solvers.independent.certificate import spiral_motion
 from solvers.numerics.path_eval import PathEvaluator
-from solvers.scenario import CoilingScenario
+from solvers.scenario import CoilingScenario, Result
 from solvers.tasks.termination import Termination
 
 
@@ -39,25 +39,13 @@ def run(
     """
     progress = progress or Progress("q2", stream=None)
     out = Path(out)
+    with SideDrawing() as drawing:
+        found, checked = _compute_and_write(scenario, out, progress, drawing)
+        with progress.step("waiting for the figures, drawn side by side"):
+            drawing.wait()
     dragon = scenario.dragon
-    with progress.step("certifying the motion, solving the termination NLP, checking the dragon"):
-        checked = scenario.termination()
-    found = checked.answer
     at = found.trajectory
     contest_dragon = dragon == CONTEST_DRAGON
-    with progress.step("writing result2.xlsx and the 7-handle table"):
-        if contest_dragon:
-            write_snapshot_workbook(
-                template_path("result2.xlsx"),
-                out / "result2.xlsx",
-                at.x[:, 0],
-                at.y[:, 0],
-                at.speed[:, 0],
-            )
-        for suffix in (".md", ".csv"):
-            write_table(out / f"q2_table{suffix}", at.times, at.x, at.y, at.speed)
-    with progress.step("drawing q2_contact.png, q2_gap.png and q2_pairs.png"):
-        _figures(found, scenario, out)
     summary = {
         "task": "q2",
         "scenario": BY_NAME["q2"].section(scenario, settings),
@@ -99,7 +87,34 @@ def run(
     return summary
 
 
-def _figures(found: Termination, scenario: CoilingScenario, out: Path) -> None:
+def _compute_and_write(
+    scenario: CoilingScenario, out: Path, progress: Progress, drawing: SideDrawing
+) -> tuple[Termination, Result]:
+    """The checked moment; its figures handed to ``drawing``, then its xlsx and table written."""
+    with progress.step("certifying the motion, solving the termination NLP, checking the dragon"):
+        checked = scenario.termination()
+    found = checked.answer
+    at = found.trajectory
+    with progress.step("handing q2_contact.png, q2_gap.png and q2_pairs.png to be drawn"):
+        _figures(found, scenario, out, drawing)
+    with progress.step("writing result2.xlsx and the 7-handle table"):
+        if scenario.dragon == CONTEST_DRAGON:
+            write_snapshot_workbook(
+                template_path("result2.xlsx"),
+                out / "result2.xlsx",
+                at.x[:, 0],
+                at.y[:, 0],
+                at.speed[:, 0],
+            )
+        for suffix in (".md", ".csv"):
+            write_table(out / f"q2_table{suffix}", at.times, at.x, at.y, at.speed)
+    return found, checked
+
+
+def _figures(
+    found: Termination, scenario: CoilingScenario, out: Path, drawing: SideDrawing
+) -> None:
+    """The three figures' data, computed here, each handed to ``drawing`` once it is ready."""
     at = found.trajectory
     dragon = scenario.dragon
     spiral = ArchimedeanSpiral(scenario.pitch)
@@ -109,7 +124,9 @@ def _figures(found: Termination, scenario: CoilingScenario, out: Path) -> None:
     bench, corner = found.corner
     point = tuple(corners[bench, rectangles.CORNER_NAMES.index(corner)])
     i, j = found.pair
-    fig = contact_figure(
+    drawing.draw(
+        "contact_figure",
+        out / "q2_contact.png",
         at.x[:, 0],
         at.y[:, 0],
         corners,
@@ -119,7 +136,6 @@ def _figures(found: Termination, scenario: CoilingScenario, out: Path) -> None:
         f"t = {found.time:.6f} s: the {corner} corner of bench {bench} touches "
         f"the {found.edge[1]} of bench {found.edge[0]}",
     )
-    save_figure(fig, out / "q2_contact.png")
     history = found.certificate
     motion = spiral_motion(
         scenario.pitch, scenario.head_speed, 2 * math.pi * scenario.start_turn, dragon
@@ -127,7 +143,9 @@ def _figures(found: Termination, scenario: CoilingScenario, out: Path) -> None:
     latest = scenario.reachable_time()
     window = (max(0.0, found.time - 15.0 / scenario.head_speed), latest)
     after = np.linspace(found.time, latest, 300)
-    fig = gap_history_figure(
+    drawing.draw(
+        "gap_history_figure",
+        out / "q2_gap.png",
         np.asarray(history.history_times),
         np.asarray(history.history_min_gap),
         [(found.time, f"first contact {found.time:.4f} s, benches {i} & {j}")],
@@ -135,32 +153,31 @@ def _figures(found: Termination, scenario: CoilingScenario, out: Path) -> None:
         window=window,
         after=(after, smallest_gaps(motion, dragon, after)),
     )
-    save_figure(fig, out / "q2_gap.png")
-    save_figure(_pairs_figure(found, motion, dragon, latest), out / "q2_pairs.png")
+    times, gaps = _pair_gaps(found, motion, dragon, latest)
+    drawing.draw(
+        "pair_gaps_figure",
+        out / "q2_pairs.png",
+        times,
+        gaps,
+        found.time,
+        f"Bench {i} against the benches of the next turn; first contact {found.time:.4f} s",
+    )
 
 
-def _pairs_figure(found: Termination, motion, dragon: Dragon, latest: float):
-    """Exact gap of the contacting bench to its neighbours on the next turn, around the contact."""
+def _pair_gaps(
+    found: Termination, motion, dragon: Dragon, latest: float
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Exact gaps of the contacting bench to its neighbours on the next turn, around the contact."""
     first, partner = found.pair
     times = np.arange(max(0.0, found.time - 16.0), min(latest, found.time + 8.0), 0.01)
     drawn = range(max(first + 2, partner - 2), min(dragon.n_benches, partner + 5))
     x, y, _, _ = motion.front(times, drawn[-1] + 2)  # the chain up to the last bench drawn
     corners = rectangles.bench_corners(x, y, dragon)
-    fig, ax = plt.subplots(figsize=(9, 4.2))
-    for j in drawn:
-        gap = rectangles.signed_distance(corners[first], corners[j]).distance
-        ax.plot(times, 1000 * gap, lw=1.0, label=f"benches {first} and {j}")
-    ax.axhline(0.0, color="black", lw=0.6)
-    ax.axvline(found.time, color="tab:red", ls="--", lw=0.8)
-    ax.set_ylim(-40, 60)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("exact gap (mm)")
-    ax.set_title(
-        f"Bench {first} against the benches of the next turn; first contact {found.time:.4f} s"
-    )
-    ax.legend(fontsize=7, ncol=3, loc="upper right")
-    fig.tight_layout()
-    return fig
+    gaps = {
+        f"benches {first} and {j}": rectangles.signed_distance(corners[first], corners[j]).distance
+        for j in drawn
+    }
+    return times, gaps
 
 
 if __name__ == "__main__":

@@ -192,9 +192,16 @@ def test_output_path_that_is_a_file(tmp_path, task):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("delay", [0.8, 2.5, 4.0])
-def test_interrupt_leaves_no_half_written_file(tmp_path, delay):
-    """Ctrl-C at some moment of a run: exit 130, no temporary file, every file complete."""
+@pytest.mark.parametrize(
+    ("delay", "to"), [(0.4, "group"), (0.7, "group"), (0.8, "run"), (2.5, "group"), (4.0, "run")]
+)
+def test_interrupt_leaves_no_half_written_file(tmp_path, delay, to):
+    """Ctrl-C at some moment of a run: exit 130, no temporary file, every file complete.
+
+    A terminal sends it to every process of the run (``group``): q2's drawing
+    processes then get it too, while they start, import or wait.
+    """
+    import os
     import signal
     import time
 
@@ -204,9 +211,13 @@ def test_interrupt_leaves_no_half_written_file(tmp_path, delay):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        start_new_session=True,
     )
     time.sleep(delay)
-    run.send_signal(signal.SIGINT)
+    if to == "group":
+        os.killpg(run.pid, signal.SIGINT)
+    else:
+        run.send_signal(signal.SIGINT)
     _, err = run.communicate(timeout=120)
     # 0: it finished before the signal; -SIGINT: it came after the run's last line, and
     # Python ends by the signal itself, which a shell reports as 130 too

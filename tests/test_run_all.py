@@ -176,3 +176,18 @@ def test_an_abandoned_pool_runs_nothing_more(tmp_path):
     assert time.perf_counter() - started < 0.35  # not another 0.4 s per queued pair
     time.sleep(0.6)  # a job that went on would have marked its file by now
     assert marks[0].exists() and sum(mark.exists() for mark in marks) <= 2
+
+
+def _figures_imported() -> bool:
+    import sys
+
+    return "matplotlib.pyplot" in sys.modules
+
+
+def test_a_pool_imports_its_modules_as_it_starts_and_a_failed_import_breaks_nothing():
+    from experiments.pools import local_pool
+
+    with local_pool(2, imports=("experiments.figures",)) as pool:
+        assert pool.submit(_figures_imported).result() is True
+    with local_pool(2, imports=("experiments.no_such_module",)) as pool:
+        assert pool.submit(_figures_imported).result() is False

@@ -1,0 +1,128 @@
+"""Figures drawn in another process while this one computes and writes.
+
+matplotlib takes about a second to import, and Task 2's three figures about
+another second to draw. Task 2's certificate holds the interpreter (many small
+numpy calls), so a thread (:mod:`experiments.preload`) cannot hide the import.
+A spawned process can: it imports the figure modules on the other core while
+the task computes, and then draws each figure as soon as it is handed over,
+while this process computes the next figure's data and writes its tables. It
+hands each figure back as PNG bytes, and this process writes the files. (Two
+such processes were slower: their imports took the core the task computes
+on.) The figures are the same bytes wherever they are drawn: the drawing
+functions get the same arrays and matplotlib's Agg backend is deterministic.
+
+On one core, or inside a pool's worker (``bench-dragon all``), everything is
+drawn here, in order, as before.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Iterator
+from concurrent.futures import Future
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from experiments.atomic import atomic_write_bytes
+from experiments.pools import InProcess, abandon, side_process
+from experiments.preload import FIGURES
+
+
+class SideDrawing:
+    """A process that draws figures: ``with SideDrawing() as drawing: drawing.draw(...)``.
+
+    The process starts, and imports the figure modules, as the ``with`` block
+    is entered (``beside=False``: the figures are drawn here). Leaving the
+    block waits for every figure and raises the first drawing's error; leaving
+    it by an error (or Ctrl-C) ends the process at once. The files are
+    written here, atomically, so an ended drawing leaves nothing half-written.
+    """
+
+    def __init__(self, beside: bool = True) -> None:
+        self._beside = beside
+        self._pool = InProcess()
+        self._drawn: list[tuple[Path, Future]] = []
+
+    def __enter__(self) -> SideDrawing:
+        self._pool = side_process(imports=(FIGURES,)) if self._beside else InProcess()
+        if isinstance(self._pool, InProcess):
+            return self
+        try:
+            with _sigint_held():
+                self._pool.submit(_nothing)  # a pool starts its process with its first job
+        except BaseException:  # a Ctrl-C held back arrives as the block ends
+            abandon(self._pool)
+            raise
+        return self
+
+    def draw(self, figure: str, path: Path, /, *args: Any, **kwargs: Any) -> None:
+        """Draw ``experiments.figures.<figure>(*args, **kwargs)``, to be saved as PNG at ``path``.
+
+        The figure function is named, not passed, so that this process need
+        not import matplotlib; the arguments are plain data (arrays, numbers,
+        strings).
+        """
+        future = self._pool.submit(_png, figure, args, kwargs)
+        self._drawn.append((Path(path), future))
+
+    def wait(self) -> list[Path]:
+        """Save every figure handed so far, in order; their paths, or the first drawing's error.
+
+        The PNG files are written here, atomically: a drawing process ended
+        half way leaves nothing behind.
+        """
+        saved = [atomic_write_bytes(path, future.result()) for path, future in self._drawn]
+        self._drawn.clear()
+        return saved
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        error: BaseException | None,
+        trace: TracebackType | None,
+    ) -> None:
+        if kind is not None:
+            abandon(self._pool)
+            return
+        try:
+            self.wait()
+        except BaseException:
+            abandon(self._pool)
+            raise
+        self._pool.shutdown(wait=True)
+
+
+@contextlib.contextmanager
+def _sigint_held() -> Iterator[None]:
+    """SIGINT held back while the drawing process starts, which inherits the block.
+
+    A terminal sends Ctrl-C to every process of the run. The drawing process
+    then never sees it: ending them is this process's part (the ``with``
+    block's exit), and one interrupted while it starts or waits would print a
+    traceback. A Ctrl-C that arrives meanwhile is delivered here when the block
+    ends, not lost.
+    """
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not (
+        threading.main_thread()
+    ):
+        yield
+        return
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+
+def _nothing() -> None:
+    """A job that starts the pool's process (which imports the figure modules)."""
+
+
+def _png(figure: str, args: tuple, kwargs: dict[str, Any]) -> bytes:
+    """The PNG of ``experiments.figures.<figure>(*args, **kwargs)``, as ``save_figure`` saves it."""
+    from experiments import figures
+
+    return figures.png_bytes(getattr(figures, figure)(*args, **kwargs))
