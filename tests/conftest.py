@@ -70,32 +70,41 @@ def small_dragon() -> Dragon:
     return SMALL_DRAGON
 
 
+def _made_once(tmp_path_factory, name: str, make) -> Path:
+    """``<shared>/<name>``, made by ``make(root)`` once per test session.
+
+    With pytest-xdist the directory is shared by all workers of the session:
+    the first to need it makes it (under a lock) in the directory the workers
+    share, the others wait for it and read it. ``make`` returns the errors
+    (empty: it succeeded); every worker reports the first one's failure at once.
+    """
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    root = shared / name
+    with open(shared / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (root / "complete").exists() and not (root / "failed").exists():
+            root.mkdir(parents=True, exist_ok=True)
+            errors = make(root)
+            (root / ("failed" if errors else "complete")).write_text(errors, encoding="utf-8")
+    if (root / "failed").exists():
+        pytest.fail((root / "failed").read_text(encoding="utf-8"))
+    return root
+
+
 @pytest.fixture(scope="session")
 def small_results(tmp_path_factory) -> dict[str, Path]:
     """Task name -> the output directory of its :data:`SMALL_RUNS` run, made once per session.
 
     Each is a separate ``bench-dragon`` process, as a user runs it; they run side
-    by side. With pytest-xdist the runs are shared by all workers of the session:
-    the first to need them makes them (under a lock) in the directory the
-    workers share, the others wait for it and read them.
+    by side, once for all the workers (:func:`_made_once`).
     """
-    base = tmp_path_factory.getbasetemp()
-    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
-    root = shared / "small-runs"
-    with open(shared / "small-runs.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if not (root / "complete").exists() and not (root / "failed").exists():
-            _run_small(root)
-    if (root / "failed").exists():  # every worker reports the first one's failure at once
-        pytest.fail((root / "failed").read_text(encoding="utf-8"))
+    root = _made_once(tmp_path_factory, "small-runs", _run_small)
     return {task: root / task for task in SMALL_RUNS}
 
 
-def _run_small(root: Path) -> None:
-    """Every :data:`SMALL_RUNS` run into ``root / task``, side by side.
-
-    Then ``root / complete``, or ``root / failed`` with the failed runs' errors.
-    """
+def _run_small(root: Path) -> str:
+    """Every :data:`SMALL_RUNS` run into ``root / task``, side by side; the failed runs' errors."""
     runs = {}
     for task, options in SMALL_RUNS.items():
         out = root / task
@@ -104,8 +113,37 @@ def _run_small(root: Path) -> None:
         pipes = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE}
         runs[task] = subprocess.Popen([*command, "--quiet"], text=True, cwd=ROOT, **pipes)
     errors = [f"{task}: {run.communicate()[1]}" for task, run in runs.items()]
-    failed = [error for error, run in zip(errors, runs.values(), strict=True) if run.returncode]
-    (root / ("failed" if failed else "complete")).write_text("\n".join(failed), encoding="utf-8")
+    return "\n".join(
+        error for error, run in zip(errors, runs.values(), strict=True) if run.returncode
+    )
+
+
+@pytest.fixture(scope="session")
+def docs_site(tmp_path_factory) -> Path:
+    """The docs site, built by ``mkdocs build --strict`` once per session (all workers).
+
+    Skipped if mkdocs, mkdocs-material or pymdown-extensions is not installed
+    (``pip install -e '.[test]'``).
+    """
+    for module in ("mkdocs", "material", "pymdownx"):
+        pytest.importorskip(module)
+    return _made_once(tmp_path_factory, "docs-site", _build_site) / "site"
+
+
+def _build_site(root: Path) -> str:
+    build = subprocess.run(
+        # not --quiet: it hides the warnings that --strict counts, and the build then passes
+        [sys.executable, "-m", "mkdocs", "build", "--strict"]
+        + ["--config-file", str(ROOT / "mkdocs.yml"), "--site-dir", str(root / "site")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
+    )
+    if build.returncode:
+        return f"mkdocs build --strict failed:\n{(build.stdout + build.stderr)[-4000:]}"
+    return ""
 
 
 def _ctrl_c_in_casadi(*_) -> None:

@@ -24,8 +24,6 @@ import contextlib
 import io
 import math
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -180,17 +178,8 @@ def test_output_comparison_is_strict_about_words_and_tolerant_about_rounding():
     assert not same_output("a b", "a b c")
 
 
-def test_mkdocs_build_strict(tmp_path):
-    pytest.importorskip("mkdocs")
-    pytest.importorskip("material")
-    pytest.importorskip("pymdownx")
-    result = subprocess.run(
-        [sys.executable, "-m", "mkdocs", "build", "--strict", "--quiet"]
-        + ["--config-file", str(ROOT / "mkdocs.yml"), "--site-dir", str(tmp_path / "site")],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert result.returncode == 0, result.stdout + result.stderr
-    assert (tmp_path / "site" / "index.html").is_file()
+def test_mkdocs_build_strict(docs_site):
+    """The site builds with ``--strict`` (the fixture fails otherwise), a page per chapter."""
+    assert (docs_site / "index.html").is_file()
+    for page in sorted((ROOT / "docs").glob("*.md")):
+        assert (docs_site / f"{page.stem}.html").is_file(), page.name  # use_directory_urls: false

@@ -20,13 +20,11 @@ found (``$CHROMIUM`` names one explicitly). MathJax is vendored in ``docs/assets
 from __future__ import annotations
 
 import html
-import importlib.util
 import json
 import os
 import re
 import shutil
 import subprocess
-import sys
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -165,21 +163,9 @@ def math_elements(text: str) -> list[dict]:
 
 
 @pytest.fixture(scope="module")
-def site(tmp_path_factory) -> Path:
-    """The docs site, built by ``mkdocs build --strict`` into a temporary directory."""
-    for module, package in (("mkdocs", "mkdocs"), ("material", "mkdocs-material")):
-        if importlib.util.find_spec(module) is None:
-            pytest.skip(f"{package} is not installed (pip install -e '.[docs]')")
-    out = tmp_path_factory.mktemp("site")
-    build = subprocess.run(
-        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(out)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
-    )
-    assert build.returncode == 0, f"mkdocs build --strict failed:\n{build.stderr[-4000:]}"
-    return out
+def site(docs_site) -> Path:
+    """The docs site, built by ``mkdocs build --strict`` once per session (conftest.py)."""
+    return docs_site
 
 
 def test_the_checks_see_remote_assets():
