@@ -146,6 +146,13 @@ def atomic_write_text(path: Path, text: str, encoding: str = "utf-8") -> Path:
 def atomic_write_bytes(path: Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (e.g. a PNG drawn in another process).
 
+    Parameters
+    ----------
+    path
+        The file to create or replace.
+    data
+        The complete content.
+
     Returns
     -------
     Path

@@ -1,18 +1,20 @@
 """Figures drawn in another process while this one computes and writes.
 
-matplotlib takes about a second to import, and Task 2's three figures about
-another second to draw. Task 2's certificate holds the interpreter (many small
-numpy calls), so a thread (:mod:`experiments.preload`) cannot hide the import.
-A spawned process can: it imports the figure modules on the other core while
-the task computes, and then draws each figure as soon as it is handed over,
-while this process computes the next figure's data and writes its tables. It
-hands each figure back as PNG bytes, and this process writes the files. (Two
-such processes were slower: their imports took the core the task computes
-on.) The figures are the same bytes wherever they are drawn: the drawing
-functions get the same arrays and matplotlib's Agg backend is deterministic.
+matplotlib takes 0.7 to 1.2 s to import on the project's machine, and Task 2's
+three figures about a second to draw. Task 2's certificate holds the
+interpreter (many small numpy calls), so a thread (:mod:`experiments.preload`)
+cannot hide the import. A spawned process can: it imports the figure modules on
+the other core while the task computes, and then draws each figure as soon as
+it is handed over, while this process computes the next figure's data and
+writes its tables. It hands each figure back as PNG bytes, and this process
+writes the files. (Two such processes were slower: their imports took the core
+the task computes on.) The figures are the same bytes wherever they are drawn:
+the drawing functions get the same arrays (pickled exactly) and matplotlib's
+Agg backend is deterministic. The drawing process has matplotlib's default
+settings: a change of ``rcParams`` or style in this process does not reach it.
 
-On one core, or inside a pool's worker (``bench-dragon all``), everything is
-drawn here, in order, as before.
+On one core, or inside a pool's worker (``bench-dragon all``), each figure is
+drawn here, at once, when it is handed over.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ class SideDrawing:
     def __init__(self, beside: bool = True) -> None:
         self._beside = beside
         self._pool = InProcess()
-        self._drawn: list[tuple[Path, Future]] = []
+        self._drawn: list[tuple[Path, Future[bytes]]] = []
 
     def __enter__(self) -> SideDrawing:
         self._pool = side_process(imports=(FIGURES,)) if self._beside else InProcess()
@@ -63,7 +65,8 @@ class SideDrawing:
 
         The figure function is named, not passed, so that this process need
         not import matplotlib; the arguments are plain data (arrays, numbers,
-        strings).
+        strings). They are pickled when the process takes the job, so they
+        must not be changed after they are handed over.
         """
         future = self._pool.submit(_png, figure, args, kwargs)
         self._drawn.append((Path(path), future))
@@ -74,7 +77,14 @@ class SideDrawing:
         The PNG files are written here, atomically: a drawing process ended
         half way leaves nothing behind.
         """
-        saved = [atomic_write_bytes(path, future.result()) for path, future in self._drawn]
+        saved = []
+        for path, future in self._drawn:
+            try:
+                png = future.result()
+            except Exception as error:
+                error.add_note(f"while drawing {path.name}")
+                raise
+            saved.append(atomic_write_bytes(path, png))
         self._drawn.clear()
         return saved
 

@@ -26,7 +26,20 @@ def save_figure(fig: plt.Figure, path: Path, dpi: int = DPI) -> Path:
 
 
 def png_bytes(fig: plt.Figure, dpi: int = DPI) -> bytes:
-    """``fig`` as the PNG that :func:`save_figure` writes; the figure is closed."""
+    """``fig`` as the PNG that :func:`save_figure` writes (for a process that draws only).
+
+    Parameters
+    ----------
+    fig
+        The figure; it is closed.
+    dpi
+        Resolution, that of :func:`save_figure` by default.
+
+    Returns
+    -------
+    bytes
+        The PNG file's content.
+    """
     buffer = io.BytesIO()
     try:
         fig.savefig(buffer, dpi=dpi, format="png")

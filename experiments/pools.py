@@ -1,8 +1,8 @@
 """Where the experiment scripts run their side-by-side jobs: fresh processes, or this one.
 
 The jobs (the tasks of ``bench-dragon all``, the design's loops and checks,
-the rows of a study) are deterministic and share nothing, so their answers do
-not depend on where they run.
+the rows of a study, q2's figures) are deterministic and share nothing, so
+their answers do not depend on where they run.
 """
 
 from __future__ import annotations
@@ -18,13 +18,18 @@ from typing import Any
 
 
 class InProcess(Executor):
-    """An executor that runs each call at once, in this process (one worker)."""
+    """An executor that runs each call at once, in this process (one worker).
+
+    A call's error is handed to the caller by ``result()``, as a pool's would
+    be; Ctrl-C (and ``SystemExit``) are not errors of the call and stop the
+    caller at once.
+    """
 
     def submit(self, fn, /, *args, **kwargs) -> Future:
         future: Future = Future()
         try:
             future.set_result(fn(*args, **kwargs))
-        except BaseException as error:  # noqa: BLE001 - handed to the caller by result()
+        except Exception as error:  # noqa: BLE001 - handed to the caller by result()
             future.set_exception(error)
         return future
 
@@ -36,9 +41,7 @@ _IN_POOL_WORKER = False
 """True in a process of a :func:`local_pool` (set by its initializer)."""
 
 
-def local_pool(
-    workers: int, imports: tuple[str, ...] = (), ignore_sigint: bool = False
-) -> Executor:
+def local_pool(workers: int, imports: tuple[str, ...] = ()) -> Executor:
     """A pool of ``workers`` fresh (spawned) processes, or this process alone for 1.
 
     Spawned rather than forked: CasADi and the BLAS threads do not survive a fork
@@ -56,7 +59,17 @@ def local_pool(
 def side_process(imports: tuple[str, ...] = ()) -> Executor:
     """One fresh (spawned) process beside this one, as :func:`local_pool` starts them.
 
-    This process alone on one core, or inside a worker of a pool.
+    Parameters
+    ----------
+    imports
+        Modules the process imports as it starts (a failed import is left to
+        the job's own import, which names what is missing).
+
+    Returns
+    -------
+    Executor
+        A one-process pool; :class:`InProcess` (this process) on one core or
+        inside a worker of a pool, whose pool already keeps the cores busy.
     """
     if SIDE_BY_SIDE <= 1 or _IN_POOL_WORKER:
         return InProcess()

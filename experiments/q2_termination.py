@@ -3,7 +3,10 @@
 ``solvers.tasks.termination`` finds the moment (certificate + termination NLP, each
 checking the other); this script checks the dragon at that moment against the
 independent solver and writes the xlsx, the 7-handle table, a JSON summary and
-two figures: the contact with a zoomed inset, and the smallest gap over time.
+three figures: the contact with a zoomed inset, the smallest gap over time, and
+the contacting bench's gaps to its neighbours on the next turn. With two cores
+the figures are drawn in a second process (:mod:`experiments.drawing`), which
+imports matplotlib while the moment is computed.
 """
 
 from __future__ import annotations
@@ -39,13 +42,14 @@ def run(
     """
     progress = progress or Progress("q2", stream=None)
     out = Path(out)
+    contest_dragon = scenario.dragon == CONTEST_DRAGON
     with SideDrawing() as drawing:
-        found, checked = _compute_and_write(scenario, out, progress, drawing)
-        with progress.step("waiting for the figures, drawn side by side"):
+        checked = _compute_and_write(scenario, out, progress, drawing, contest_dragon)
+        with progress.step("saving q2_contact.png, q2_gap.png and q2_pairs.png once drawn"):
             drawing.wait()
     dragon = scenario.dragon
+    found = checked.answer
     at = found.trajectory
-    contest_dragon = dragon == CONTEST_DRAGON
     summary = {
         "task": "q2",
         "scenario": BY_NAME["q2"].section(scenario, settings),
@@ -88,17 +92,21 @@ def run(
 
 
 def _compute_and_write(
-    scenario: CoilingScenario, out: Path, progress: Progress, drawing: SideDrawing
-) -> tuple[Termination, Result]:
+    scenario: CoilingScenario,
+    out: Path,
+    progress: Progress,
+    drawing: SideDrawing,
+    contest_dragon: bool,
+) -> Result:
     """The checked moment; its figures handed to ``drawing``, then its xlsx and table written."""
     with progress.step("certifying the motion, solving the termination NLP, checking the dragon"):
         checked = scenario.termination()
     found = checked.answer
     at = found.trajectory
-    with progress.step("handing q2_contact.png, q2_gap.png and q2_pairs.png to be drawn"):
+    with progress.step("computing the figures' data and handing it to be drawn"):
         _figures(found, scenario, out, drawing)
     with progress.step("writing result2.xlsx and the 7-handle table"):
-        if scenario.dragon == CONTEST_DRAGON:
+        if contest_dragon:
             write_snapshot_workbook(
                 template_path("result2.xlsx"),
                 out / "result2.xlsx",
@@ -108,7 +116,7 @@ def _compute_and_write(
             )
         for suffix in (".md", ".csv"):
             write_table(out / f"q2_table{suffix}", at.times, at.x, at.y, at.speed)
-    return found, checked
+    return checked
 
 
 def _figures(

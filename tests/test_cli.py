@@ -199,7 +199,7 @@ def test_interrupt_leaves_no_half_written_file(tmp_path, delay, to):
     """Ctrl-C at some moment of a run: exit 130, no temporary file, every file complete.
 
     A terminal sends it to every process of the run (``group``): q2's drawing
-    processes then get it too, while they start, import or wait.
+    process then gets it too, while it starts, imports or waits.
     """
     import os
     import signal

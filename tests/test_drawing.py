@@ -1,77 +1,131 @@
-"""Figures drawn in other processes (experiments.drawing): the same bytes, errors, Ctrl-C."""
+"""Figures drawn in another process (experiments.drawing): the same bytes, errors, Ctrl-C."""
 
 from __future__ import annotations
 
+import os
+import signal
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from experiments import figures
+from experiments import drawing, figures, pools
 from experiments.drawing import SideDrawing
-from experiments.pools import local_pool
+from experiments.pools import SIDE_BY_SIDE, InProcess, local_pool
 
 TIMES = np.linspace(0.0, 10.0, 201)
 GAPS = {"benches 1 and 9": 0.02 * np.cos(TIMES), "benches 1 and 10": 0.03 * np.sin(TIMES)}
-
-
-def _hand_out(drawing: SideDrawing, out) -> None:
-    drawing.draw("pair_gaps_figure", out / "pairs.png", TIMES, GAPS, 4.0, "pairs")
-    drawing.draw(
+ANGLE = np.linspace(0.0, 6 * np.pi, 400)
+CORNERS = np.array([[[k, 0.0], [k + 0.8, 0.0], [k + 0.8, 0.3], [k, 0.3]] for k in range(4)])
+FIGURES = {
+    "pairs.png": ("pair_gaps_figure", (TIMES, GAPS, 4.0, "pairs"), {}),
+    "gap.png": (
         "gap_history_figure",
-        out / "gap.png",
-        TIMES,
-        0.05 * np.cos(TIMES),
-        [(4.0, "contact")],
-        "gap",
-        window=(2.0, 10.0),
-    )
+        (TIMES, 0.05 * np.cos(TIMES), [(4.0, "contact")], "gap"),
+        {"window": (2.0, 10.0), "after": (TIMES[100:], -0.01 * TIMES[100:])},
+    ),
+    "contact.png": (
+        "contact_figure",
+        (CORNERS[:, 0, 0], CORNERS[:, 0, 1], CORNERS, (1, 2), (1.8, 0.3)),
+        {"path_xy": (ANGLE * np.cos(ANGLE) / 4, ANGLE * np.sin(ANGLE) / 4), "title": "contact"},
+    ),
+}
+"""Each figure function of q2 with small data: file name -> (function, args, kwargs)."""
+
+two_cores = pytest.mark.skipif(SIDE_BY_SIDE < 2, reason="one core: everything is drawn here")
 
 
-@pytest.mark.parametrize("beside", [False, True])
+def _hand_out(side: SideDrawing, out: Path) -> None:
+    for name, (figure, args, kwargs) in FIGURES.items():
+        side.draw(figure, out / name, *args, **kwargs)
+
+
+@pytest.mark.parametrize("beside", [False, pytest.param(True, marks=two_cores)])
 def test_figures_drawn_anywhere_are_the_bytes_save_figure_writes_here(tmp_path, beside):
     """Another process or this one: each file is the PNG of the figure saved in this process."""
     here = tmp_path / "here"
     here.mkdir()
-    figures.save_figure(figures.pair_gaps_figure(TIMES, GAPS, 4.0, "pairs"), here / "pairs.png")
+    for name, (figure, args, kwargs) in FIGURES.items():
+        figures.save_figure(getattr(figures, figure)(*args, **kwargs), here / name)
     out = tmp_path / "drawn"
     out.mkdir()
-    with SideDrawing(beside) as drawing:
-        _hand_out(drawing, out)
-    assert sorted(p.name for p in out.iterdir()) == ["gap.png", "pairs.png"]
-    assert (out / "pairs.png").read_bytes() == (here / "pairs.png").read_bytes()
-    assert (out / "gap.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with SideDrawing(beside) as side:
+        assert isinstance(side._pool, InProcess) is not beside
+        _hand_out(side, out)
+    assert sorted(p.name for p in out.iterdir()) == sorted(FIGURES)
+    for name in FIGURES:
+        assert (out / name).read_bytes() == (here / name).read_bytes(), name
 
 
-def test_a_failed_drawing_raises_its_error_and_leaves_no_file(tmp_path):
-    with pytest.raises(ValueError, match="same first dimension"), SideDrawing() as drawing:
-        drawing.draw("pair_gaps_figure", tmp_path / "bad.png", TIMES[:5], GAPS, 4.0, "bad")
-    assert list(tmp_path.iterdir()) == []
-    with (
-        pytest.raises(AttributeError, match="no_such_figure"),
-        SideDrawing(beside=False) as drawing,
-    ):
-        drawing.draw("no_such_figure", tmp_path / "none.png")
-    assert list(tmp_path.iterdir()) == []
+def test_a_failed_drawing_raises_its_error_naming_the_file_and_writes_nothing_after_it(tmp_path):
+    figure, args, kwargs = FIGURES["pairs.png"]
+    with pytest.raises(ValueError, match="same first dimension") as caught, SideDrawing() as side:
+        side.draw(figure, tmp_path / "good.png", *args, **kwargs)
+        side.draw(figure, tmp_path / "bad.png", TIMES[:5], GAPS, 4.0, "bad")
+        side.draw(figure, tmp_path / "after.png", *args, **kwargs)
+    assert "while drawing bad.png" in caught.value.__notes__
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["good.png"]
+    here = SideDrawing(beside=False)
+    with pytest.raises(AttributeError, match="no_such_figure"), here as side:
+        side.draw("no_such_figure", tmp_path / "none.png")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["good.png"]
 
 
-def test_an_error_in_the_block_ends_the_drawing_process_and_writes_nothing(tmp_path):
-    with pytest.raises(RuntimeError, match="the task failed"), SideDrawing() as drawing:
-        processes = list(drawing._pool._processes.values())
+@two_cores
+def test_an_error_in_the_block_ends_the_drawing_process_at_once_and_writes_nothing(tmp_path):
+    with pytest.raises(RuntimeError, match="the task failed"), SideDrawing() as side:
+        processes = list(side._pool._processes.values())
         assert len(processes) == 1
-        _hand_out(drawing, tmp_path)
+        _hand_out(side, tmp_path)
         raise RuntimeError("the task failed")
     deadline = time.monotonic() + 10.0
     while any(p.is_alive() for p in processes) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not any(p.is_alive() for p in processes)
+    assert [p.exitcode for p in processes] == [-signal.SIGTERM]  # ended, not waited for
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_ctrl_c_while_sigint_is_held_arrives_when_the_hold_ends():
+    reached = []
+    with pytest.raises(KeyboardInterrupt), drawing._sigint_held():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        reached.append("the end of the hold")  # not interrupted before
+    assert reached == ["the end of the hold"]
+
+
+@two_cores
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="no /proc")
+def test_the_drawing_process_blocks_sigint():
+    """A terminal's Ctrl-C goes to every process of the run; the drawing process never sees it."""
+    with SideDrawing() as side:
+        (process,) = side._pool._processes.values()
+        status = Path(f"/proc/{process.pid}/status").read_text()
+    blocked = int(
+        next(line for line in status.splitlines() if line.startswith("SigBlk:")).split()[1], 16
+    )
+    assert blocked & (1 << (signal.SIGINT - 1))
+    here = Path("/proc/self/status").read_text()
+    mine = int(
+        next(line for line in here.splitlines() if line.startswith("SigBlk:")).split()[1], 16
+    )
+    assert not mine & (1 << (signal.SIGINT - 1))  # this process gets it again
+
+
+def test_on_one_core_the_figures_are_drawn_here(monkeypatch, tmp_path):
+    monkeypatch.setattr(pools, "SIDE_BY_SIDE", 1)
+    with SideDrawing() as side:
+        assert isinstance(side._pool, InProcess)
+        figure, args, kwargs = FIGURES["pairs.png"]
+        side.draw(figure, tmp_path / "pairs.png", *args, **kwargs)
+    assert (tmp_path / "pairs.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def _drawn_in_a_pool_worker(out) -> list[str]:
-    with SideDrawing() as drawing:
-        kind = type(drawing._pool).__name__
-        _hand_out(drawing, out)
+    with SideDrawing() as side:
+        kind = type(side._pool).__name__
+        _hand_out(side, out)
     return [kind, *sorted(p.name for p in out.iterdir())]
 
 
@@ -81,6 +135,5 @@ def test_inside_a_pool_worker_the_figures_are_drawn_in_that_worker(tmp_path):
     with local_pool(2) as pool:
         assert pool.submit(_drawn_in_a_pool_worker, tmp_path).result() == [
             "InProcess",
-            "gap.png",
-            "pairs.png",
+            *sorted(FIGURES),
         ]

@@ -38,7 +38,7 @@ def test_the_figure_modules_are_imported_by_the_thread():
 )
 def test_the_nlp_tasks_import_matplotlib_only_to_draw(script):
     """q4 and q5 import matplotlib in the thread while they solve, not with the script;
-    q2 not at all (its figures are drawn in other processes, experiments.drawing)."""
+    q2 not at all (its figures are drawn in another process, experiments.drawing)."""
     assert _fresh(f"import sys, {script}; print('matplotlib' in sys.modules)") == "False"
 
 

@@ -191,3 +191,17 @@ def test_a_pool_imports_its_modules_as_it_starts_and_a_failed_import_breaks_noth
         assert pool.submit(_figures_imported).result() is True
     with local_pool(2, imports=("experiments.no_such_module",)) as pool:
         assert pool.submit(_figures_imported).result() is False
+
+
+def _interrupted() -> None:
+    raise KeyboardInterrupt
+
+
+def test_ctrl_c_in_a_job_run_here_stops_the_caller_at_once():
+    """Not kept for result() (bench-dragon all on one core, q2's figures there)."""
+    import pytest
+
+    from experiments.pools import InProcess
+
+    with pytest.raises(KeyboardInterrupt):
+        InProcess().submit(_interrupted)
