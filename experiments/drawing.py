@@ -112,8 +112,9 @@ def _sigint_held() -> Iterator[None]:
     A terminal sends Ctrl-C to every process of the run. The drawing process
     then never sees it: ending them is this process's part (the ``with``
     block's exit), and one interrupted while it starts or waits would print a
-    traceback. A Ctrl-C that arrives meanwhile is delivered here when the block
-    ends, not lost.
+    traceback. Only this thread holds it back: a Ctrl-C meanwhile is taken at
+    once by another thread of this process (numpy's BLAS threads, say) or
+    reaches this thread when the hold ends; it is not lost.
     """
     if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not (
         threading.main_thread()

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import os
 import signal
+import threading
 import time
 from pathlib import Path
 
@@ -87,9 +87,10 @@ def test_an_error_in_the_block_ends_the_drawing_process_at_once_and_writes_nothi
 
 
 def test_a_ctrl_c_while_sigint_is_held_arrives_when_the_hold_ends():
+    """Sent to this thread, which starts the process (another thread may take one at once)."""
     reached = []
     with pytest.raises(KeyboardInterrupt), drawing._sigint_held():
-        os.kill(os.getpid(), signal.SIGINT)
+        signal.pthread_kill(threading.get_ident(), signal.SIGINT)
         time.sleep(0.05)
         reached.append("the end of the hold")  # not interrupted before
     assert reached == ["the end of the hold"]
