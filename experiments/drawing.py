@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import signal
-import threading
 from collections.abc import Iterator
 from concurrent.futures import Future
 from pathlib import Path
@@ -116,9 +115,7 @@ def _sigint_held() -> Iterator[None]:
     once by another thread of this process (numpy's BLAS threads, say) or
     reaches this thread when the hold ends; it is not lost.
     """
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not (
-        threading.main_thread()
-    ):
+    if not hasattr(signal, "pthread_sigmask"):  # not POSIX
         yield
         return
     held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})

@@ -11,22 +11,19 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from experiments.atomic import atomic_write  # noqa: E402
+from experiments.atomic import atomic_write_bytes  # noqa: E402
 
 DPI = 120
 """The resolution of every PNG figure (dots per inch)."""
 
 
 def save_figure(fig: plt.Figure, path: Path, dpi: int = DPI) -> Path:
-    """Save ``fig`` as PNG atomically and close it."""
-    try:
-        return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"))
-    finally:
-        plt.close(fig)
+    """Save ``fig`` as PNG atomically (its :func:`png_bytes`) and close it."""
+    return atomic_write_bytes(Path(path), png_bytes(fig, dpi))
 
 
 def png_bytes(fig: plt.Figure, dpi: int = DPI) -> bytes:
-    """``fig`` as the PNG that :func:`save_figure` writes (for a process that draws only).
+    """``fig`` as a PNG file's content: what :func:`save_figure` writes, or a drawing returns.
 
     Parameters
     ----------

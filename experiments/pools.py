@@ -41,19 +41,18 @@ _IN_POOL_WORKER = False
 """True in a process of a :func:`local_pool` (set by its initializer)."""
 
 
-def local_pool(workers: int, imports: tuple[str, ...] = ()) -> Executor:
+def local_pool(workers: int) -> Executor:
     """A pool of ``workers`` fresh (spawned) processes, or this process alone for 1.
 
     Spawned rather than forked: CasADi and the BLAS threads do not survive a fork
-    safely, and a spawned worker imports only what its job needs, and the
-    modules ``imports`` as it starts. Inside a worker of a pool the jobs run in
-    that worker: the outer pool already keeps the cores busy (``bench-dragon
-    all`` runs q4, whose shortest curve would otherwise get a process of its
-    own, in such a worker).
+    safely, and a spawned worker imports only what its job needs. Inside a
+    worker of a pool the jobs run in that worker: the outer pool already keeps
+    the cores busy (``bench-dragon all`` runs q4, whose shortest curve would
+    otherwise get a process of its own, in such a worker).
     """
     if workers <= 1 or _IN_POOL_WORKER:
         return InProcess()
-    return _spawned(workers, imports)
+    return _spawned(workers)
 
 
 def side_process(imports: tuple[str, ...] = ()) -> Executor:
@@ -76,7 +75,7 @@ def side_process(imports: tuple[str, ...] = ()) -> Executor:
     return _spawned(1, imports)
 
 
-def _spawned(workers: int, imports: tuple[str, ...]) -> ProcessPoolExecutor:
+def _spawned(workers: int, imports: tuple[str, ...] = ()) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(
         max_workers=workers,
         mp_context=mp.get_context("spawn"),

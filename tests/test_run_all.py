@@ -184,12 +184,16 @@ def _figures_imported() -> bool:
     return "matplotlib.pyplot" in sys.modules
 
 
-def test_a_pool_imports_its_modules_as_it_starts_and_a_failed_import_breaks_nothing():
-    from experiments.pools import local_pool
+def test_a_side_process_imports_its_modules_as_it_starts_and_a_failed_import_breaks_nothing():
+    import pytest
 
-    with local_pool(2, imports=("experiments.figures",)) as pool:
+    from experiments.pools import SIDE_BY_SIDE, side_process
+
+    if SIDE_BY_SIDE < 2:
+        pytest.skip("one core: no process beside this one")
+    with side_process(imports=("experiments.figures",)) as pool:
         assert pool.submit(_figures_imported).result() is True
-    with local_pool(2, imports=("experiments.no_such_module",)) as pool:
+    with side_process(imports=("experiments.no_such_module",)) as pool:
         assert pool.submit(_figures_imported).result() is False
 
 

@@ -162,12 +162,6 @@ def math_elements(text: str) -> list[dict]:
 # --- the built site -------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def site(docs_site) -> Path:
-    """The docs site, built by ``mkdocs build --strict`` once per session (conftest.py)."""
-    return docs_site
-
-
 def test_the_checks_see_remote_assets():
     page = """<html><head>
         <link rel="stylesheet" href="https://fonts.googleapis.com/css?family=Roboto">
@@ -189,21 +183,21 @@ def test_the_checks_see_remote_assets():
     assert found == [(1, ""), (0, r"\(x\)")]
 
 
-def test_site_fetches_nothing_remote(site):
-    pages = sorted(site.rglob("*.html"))
-    sheets = sorted(site.rglob("*.css"))
+def test_site_fetches_nothing_remote(docs_site):
+    pages = sorted(docs_site.rglob("*.html"))
+    sheets = sorted(docs_site.rglob("*.css"))
     assert pages and sheets
     found = [
-        f"{path.relative_to(site)}: {what}"
+        f"{path.relative_to(docs_site)}: {what}"
         for path in pages
         for what in html_remote_assets(path.read_text("utf-8"))
     ] + [
-        f"{path.relative_to(site)}: url({url})"
+        f"{path.relative_to(docs_site)}: url({url})"
         for path in sheets
         for url in css_remote_urls(path.read_text("utf-8", errors="replace"))
     ]
     assert not found, "the site loads from the network:\n" + "\n".join(found[:20])
-    mathjax = site / "assets" / "mathjax"
+    mathjax = docs_site / "assets" / "mathjax"
     assert (mathjax / "tex-mml-chtml.js").is_file(), "run python -m experiments.vendor_docs_assets"
     assert len(list((mathjax / "output" / "chtml" / "fonts" / "woff-v2").glob("*.woff"))) >= 20
     assert (mathjax / "input" / "tex" / "extensions" / "boldsymbol.js").is_file()
@@ -309,12 +303,12 @@ def test_the_net_log_sees_a_page_going_online(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("page", MATH_PAGES)
-def test_math_renders_offline(site, page, tmp_path):
-    built = (site / f"{page}.html").read_text("utf-8")  # use_directory_urls: false
+def test_math_renders_offline(docs_site, page, tmp_path):
+    built = (docs_site / f"{page}.html").read_text("utf-8")  # use_directory_urls: false
     source_math = math_elements(built)
     assert source_math, f"{page} has no arithmatex math"
     # A copy in the same folder (so every relative address is the same) that reports the fonts.
-    probe = site / f"{page}.offline-probe.html"
+    probe = docs_site / f"{page}.offline-probe.html"
     probe.write_text(built.replace("</body>", PROBE + "</body>", 1), encoding="utf-8")
     dom, requested = browse_offline(probe.as_uri(), tmp_path / "browser")
 
@@ -338,13 +332,13 @@ def test_math_renders_offline(site, page, tmp_path):
 
 
 @pytest.mark.parametrize(("page", "which"), [("01-coiling-in", "q1"), ("04-turnaround", "q4")])
-def test_chapters_embed_their_viewer_and_the_site_carries_it(site, page, which):
+def test_chapters_embed_their_viewer_and_the_site_carries_it(docs_site, page, which):
     """The embedded viewer is in the built site and needs no network."""
     from experiments.docs_figures import DOCS_VIEWERS
 
     assert which in DOCS_VIEWERS
-    built = (site / f"{page}.html").read_text("utf-8")
+    built = (docs_site / f"{page}.html").read_text("utf-8")
     assert f'<iframe src="viewers/{which}_viewer.html"' in built
-    viewer = (site / "viewers" / f"{which}_viewer.html").read_text("utf-8")
+    viewer = (docs_site / "viewers" / f"{which}_viewer.html").read_text("utf-8")
     assert "<canvas" in viewer and 'id="readout"' in viewer
     assert not re.search(r'(?:src|href)="https?://', viewer)
