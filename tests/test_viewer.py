@@ -1,6 +1,8 @@
 """The interactive motion viewer (``experiments.viewer``), checked in a real headless browser.
 
-The pages are loaded by Chromium (``--headless --dump-dom`` / ``--screenshot``),
+The pages are loaded by one headless Chromium per test module, driven over the
+DevTools protocol (``tests/browser.py``: each page opened fresh in a new tab and
+read after its scripts ran, as ``--headless --dump-dom`` / ``--screenshot`` did),
 driven by the URL hash (``#t=150``, ``#probe=x,y``, ``#contact``); the state
 the page drew is read back from its DOM (``id="readout"``, ``id="bench-info"``,
 ``id="errors"``) and compared with the solver's numbers, computed here by the
@@ -13,16 +15,18 @@ viewer); the contest's three viewers are the ``slow`` tier.
 
 from __future__ import annotations
 
+import io
 import json
 import re
 import shutil
-import subprocess
+from collections.abc import Iterator
 from dataclasses import FrozenInstanceError
 from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
 import pytest
+from browser import Browser
 
 from experiments.viewer import FILE_NAMES, WHICH, ViewerSettings, render_html, run, viewer_data
 from formulation.dragon import Dragon
@@ -37,6 +41,10 @@ SHOWN = 5e-7 + 1e-12
 """A number shown to 6 decimals is within this of the true value."""
 MAX_BYTES = 5_000_000
 """Largest acceptable viewer file."""
+DOM_VIEWPORT = (780, 437)
+"""The viewport (px) ``chromium --headless --dump-dom`` gave the page: the DOM is the same."""
+SCREEN = (1300, 950)
+"""The viewport (px) of the screenshots."""
 
 SMALL = {
     "q1": CoilingScenario(dragon=Dragon(n_benches=10)),
@@ -81,42 +89,20 @@ def parse(html: str) -> _Elements:
     return elements
 
 
-def _chromium(tmp: Path, *flags: str, url: str) -> subprocess.CompletedProcess:
-    profile = tmp / "chromium-profile"
-    command = [
-        BROWSER,
-        "--headless",
-        "--disable-gpu",
-        "--no-sandbox",
-        "--no-first-run",
-        "--disable-dev-shm-usage",
-        "--hide-scrollbars",
-        f"--user-data-dir={profile}",
-        "--virtual-time-budget=5000",
-        *flags,
-        url,
-    ]
-    done = subprocess.run(command, capture_output=True, text=True, timeout=180)
-    assert done.returncode == 0, done.stderr[-2000:]
-    return done
-
-
-def dump_dom(page: Path, fragment: str, tmp: Path) -> _Elements:
-    """The page's DOM after its scripts ran, opened at ``page#fragment``."""
-    done = _chromium(tmp, "--dump-dom", url=f"{page.resolve().as_uri()}#{fragment}")
-    dom = parse(done.stdout)
-    assert dom.by_id, f"no DOM dumped: {done.stderr[-2000:]}"
+def dump_dom(browser: Browser, page: Path, fragment: str) -> _Elements:
+    """The page's DOM after its scripts ran, opened (fresh) at ``page#fragment``."""
+    dom = parse(browser.dump_dom(f"{page.resolve().as_uri()}#{fragment}", DOM_VIEWPORT))
+    assert dom.by_id, f"no DOM dumped: {browser.stderr_tail()}"
     return dom
 
 
-def screenshot(page: Path, fragment: str, tmp: Path, name: str) -> np.ndarray:
-    """An RGB screenshot (floats 0..1) of ``page#fragment`` at 1300 x 950."""
+def screenshot(browser: Browser, page: Path, fragment: str, name: str) -> np.ndarray:
+    """An RGB screenshot (floats 0..1) of ``page#fragment`` at 1300 x 950, kept as ``name``."""
     import matplotlib.image
 
-    png = tmp / f"{name}.png"
-    url = f"{page.resolve().as_uri()}#{fragment}"
-    _chromium(tmp, f"--screenshot={png}", "--window-size=1300,950", url=url)
-    return matplotlib.image.imread(png)[..., :3]
+    png = browser.screenshot(f"{page.resolve().as_uri()}#{fragment}", SCREEN)
+    (browser.workdir / f"{name}.png").write_bytes(png)
+    return matplotlib.image.imread(io.BytesIO(png), format="png")[..., :3]
 
 
 def head_shown(dom: _Elements) -> tuple[float, float, float, int]:
@@ -173,8 +159,14 @@ def contest_pages(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="module")
-def browser_tmp(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("browser")
+def browser(tmp_path_factory) -> Iterator[Browser]:
+    """One headless Chromium for the module's page checks; it must exit cleanly at the end."""
+    tmp = tmp_path_factory.mktemp("browser")
+    flags = ("--disable-gpu", "--no-sandbox", "--no-first-run", "--disable-dev-shm-usage")
+    profile = f"--user-data-dir={tmp / 'chromium-profile'}"
+    with Browser(BROWSER, tmp, *flags, "--hide-scrollbars", profile) as chromium:
+        yield chromium
+    assert chromium.process.returncode == 0, chromium.stderr_tail()
 
 
 # --------------------------------------------------------------------------- #
@@ -288,11 +280,11 @@ def test_q4_data_draws_the_s_curve(small_pages):
 # --------------------------------------------------------------------------- #
 # in the browser (fast tier: small dragons)
 # --------------------------------------------------------------------------- #
-def _check_slider(page: Path, scenario, fragments: tuple[str, str], tmp: Path) -> None:
+def _check_slider(browser: Browser, page: Path, scenario, fragments: tuple[str, str]) -> None:
     """Two hash times: the readout differs and shows the solver's head position."""
     shown = []
     for fragment in fragments:
-        dom = dump_dom(page, fragment, tmp)
+        dom = dump_dom(browser, page, fragment)
         assert_clean(dom)
         t, x, y, _ = head_shown(dom)
         ex, ey = expected_head(scenario, t)
@@ -302,12 +294,12 @@ def _check_slider(page: Path, scenario, fragments: tuple[str, str], tmp: Path) -
     assert (shown[0][1], shown[0][2]) != (shown[1][1], shown[1][2])
 
 
-def _check_probe(page: Path, scenario, t: float, bench: int, tmp: Path) -> None:
+def _check_probe(browser: Browser, page: Path, scenario, t: float, bench: int) -> None:
     """A hover at the centre of ``bench`` selects it and reports its true rectangle."""
     motion = scenario.motion([t])
     x, y = motion.x[:, 0], motion.y[:, 0]
     centre = 0.5 * (x[bench] + x[bench + 1]), 0.5 * (y[bench] + y[bench + 1])
-    dom = dump_dom(page, f"t={t}&probe={centre[0]:.9f},{centre[1]:.9f}", tmp)
+    dom = dump_dom(browser, page, f"t={t}&probe={centre[0]:.9f},{centre[1]:.9f}")
     assert_clean(dom)
     info = dom.by_id["bench-info"]
     assert int(info["data-bench"]) == bench
@@ -324,20 +316,20 @@ def _check_probe(page: Path, scenario, t: float, bench: int, tmp: Path) -> None:
 
 @needs_browser
 @pytest.mark.parametrize("which", WHICH)
-def test_browser_slider_moves_the_dragon(small_pages, browser_tmp, which):
+def test_browser_slider_moves_the_dragon(small_pages, browser, which):
     times = json.loads(parse(small_pages[which].read_text(encoding="utf-8")).data)["times"]
     first, middle = times[0], times[len(times) // 2]
-    _check_slider(small_pages[which], SMALL[which], (f"t={first}", f"t={middle}"), browser_tmp)
+    _check_slider(browser, small_pages[which], SMALL[which], (f"t={first}", f"t={middle}"))
 
 
 @needs_browser
-def test_browser_hover_reports_the_bench(small_pages, browser_tmp):
-    _check_probe(small_pages["q1"], SMALL["q1"], 120.0, 4, browser_tmp)
+def test_browser_hover_reports_the_bench(small_pages, browser):
+    _check_probe(browser, small_pages["q1"], SMALL["q1"], 120.0, 4)
 
 
 @needs_browser
-def test_browser_screenshot_is_not_blank(small_pages, browser_tmp):
-    image = screenshot(small_pages["q1"], "t=60", browser_tmp, "small-q1")
+def test_browser_screenshot_is_not_blank(small_pages, browser):
+    image = screenshot(browser, small_pages["q1"], "t=60", "small-q1")
     assert image.shape[0] > 500 and image.shape[1] > 500
     assert distinct_colours(image) > 100
     assert np.mean(np.all(image > 0.97, axis=-1)) < 0.97  # not all white
@@ -361,49 +353,49 @@ def test_contest_page_is_small_and_self_contained(contest_pages, which):
 
 @pytest.mark.slow
 @needs_browser
-def test_contest_q1_slider_and_hover(contest_pages, browser_tmp):
+def test_contest_q1_slider_and_hover(contest_pages, browser):
     scenario = CoilingScenario()
-    _check_slider(contest_pages["q1"], scenario, ("t=0", "t=150"), browser_tmp)
-    _check_probe(contest_pages["q1"], scenario, 300.0, 100, browser_tmp)
-    image = screenshot(contest_pages["q1"], "t=300", browser_tmp, "contest-q1")
+    _check_slider(browser, contest_pages["q1"], scenario, ("t=0", "t=150"))
+    _check_probe(browser, contest_pages["q1"], scenario, 300.0, 100)
+    image = screenshot(browser, contest_pages["q1"], "t=300", "contest-q1")
     assert distinct_colours(image) > 200
 
 
 @pytest.mark.slow
 @needs_browser
-def test_contest_q2_marks_the_contact(contest_pages, browser_tmp):
+def test_contest_q2_marks_the_contact(contest_pages, browser):
     scenario = CoilingScenario()
     stop = scenario.termination()
     page = contest_pages["q2"]
     first = json.loads(parse(page.read_text(encoding="utf-8")).data)["times"][0]
-    dom = dump_dom(page, f"t={first}", browser_tmp)
+    dom = dump_dom(browser, page, f"t={first}")
     assert_clean(dom)
     t, x, y, _ = head_shown(dom)
     ex, ey = expected_head(scenario, t)
     assert abs(x - ex) <= SHOWN and abs(y - ey) <= SHOWN
-    dom = dump_dom(page, "contact", browser_tmp)
+    dom = dump_dom(browser, page, "contact")
     assert_clean(dom)
     t, x, y, frame = head_shown(dom)
     assert t == stop.time and frame == 120
     assert abs(x - stop.trajectory.x[0, 0]) <= SHOWN and abs(y - stop.trajectory.y[0, 0]) <= SHOWN
     magenta = (255, 0, 200)  # the pair's outline and the contact ring
-    assert pixels_near(screenshot(page, "contact", browser_tmp, "q2-contact"), magenta) > 200
-    assert pixels_near(screenshot(page, f"t={first}", browser_tmp, "q2-first"), magenta) == 0
+    assert pixels_near(screenshot(browser, page, "contact", "q2-contact"), magenta) > 200
+    assert pixels_near(screenshot(browser, page, f"t={first}", "q2-first"), magenta) == 0
 
 
 @pytest.mark.slow
 @needs_browser
-def test_contest_q4_draws_the_s_curve(contest_pages, browser_tmp):
+def test_contest_q4_draws_the_s_curve(contest_pages, browser):
     scenario = TurnaroundScenario()
-    _check_slider(contest_pages["q4"], scenario, ("t=-100", "t=37"), browser_tmp)
+    _check_slider(browser, contest_pages["q4"], scenario, ("t=-100", "t=37"))
     orange = (255, 127, 14)  # the second arc
-    image = screenshot(contest_pages["q4"], "t=-100", browser_tmp, "q4-start")
+    image = screenshot(browser, contest_pages["q4"], "t=-100", "q4-start")
     assert pixels_near(image, orange, tol=30) > 150
     assert distinct_colours(image) > 200
 
 
 @needs_browser
-def test_design_viewer_shows_the_dragon_on_a_designed_curve(tmp_path):
+def test_design_viewer_shows_the_dragon_on_a_designed_curve(browser, tmp_path):
     """The viewer of ``bench-dragon design``: a curve whose exit is not -P.
 
     The head is at u = -t (arc length past the entry at 1 m/s): the independent
@@ -421,7 +413,7 @@ def test_design_viewer_shows_the_dragon_on_a_designed_curve(tmp_path):
         scenario.pitch, scenario.radius, 1.2, 16.0, exit_theta=16.6
     )
     for fragment in ("t=5", "t=12"):
-        dom = dump_dom(page, fragment, tmp_path)
+        dom = dump_dom(browser, page, fragment)
         assert_clean(dom)
         t, x, y, _ = head_shown(dom)
         ex, ey = turnaround_reference.points(curve, np.array([-scenario.head_speed * t]))
