@@ -10,6 +10,7 @@ import fcntl
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import pytest
@@ -116,6 +117,50 @@ def _run_small(root: Path) -> str:
     return "\n".join(
         error for error, run in zip(errors, runs.values(), strict=True) if run.returncode
     )
+
+
+@pytest.fixture
+def bench_dragon(capsys):
+    """``bench_dragon(*args, console=False)``: ``bench-dragon ARGS``'s exit status and output.
+
+    With ``console=True`` it is the console script in its own process, as a user
+    runs it. Otherwise it is ``experiments.cli.main(args)`` in this process: the
+    function the console script ends with (``sys.exit(main())``), so the same
+    exit status and messages, without a Python start-up (about 0.5 s) per case.
+    The warnings a script would print go to its stderr here too (Python's
+    default filters hide the deprecations), and an uncaught error fails the test
+    where the script would print a traceback. Each test of the command's
+    refusals runs one case as the console script and the others here.
+
+    Returns a :class:`subprocess.CompletedProcess` (``returncode``, ``stdout``,
+    ``stderr``).
+    """
+
+    def run(*args: str, console: bool = False, timeout: float = 300) -> subprocess.CompletedProcess:
+        command = [sys.executable, "-m", "experiments.cli", *args]
+        if console:
+            return subprocess.run(
+                command, capture_output=True, text=True, timeout=timeout, cwd=ROOT
+            )
+        from experiments.cli import main
+
+        capsys.readouterr()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            for category in (DeprecationWarning, PendingDeprecationWarning):
+                warnings.simplefilter("ignore", category)
+            try:
+                code = main(list(args))
+            except SystemExit as stop:  # argparse's refusals
+                code = 0 if stop.code is None else stop.code if isinstance(stop.code, int) else 1
+        out, err = capsys.readouterr()
+        err += "".join(
+            warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line)
+            for w in caught
+        )
+        return subprocess.CompletedProcess(command, code, out, err)
+
+    return run
 
 
 @pytest.fixture(scope="session")

@@ -75,28 +75,24 @@ def test_q1_table_rows(q1_run):
     assert len(lines) == 1 + 7 * 3
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    ("option", "value", "needle"),
-    [
-        ("--pitch", "-0.55", "pitch"),
-        ("--pitch", "0", "pitch"),
-        ("--pitch", "nan", "--pitch"),
-        ("--pitch", "abc", "--pitch"),
-        ("--head-speed", "0", "head_speed"),
-        ("--start-turn", "1", "start_turn"),
-        ("--t-end", "1000", "times must be <="),
-        ("--t-end", "-5", "t_end"),
-        ("--step", "0", "step"),
-    ],
-)
-def test_bad_option_is_one_line_exit_2_and_no_file(tmp_path, option, value, needle):
+BAD_OPTIONS = [
+    ("--pitch", "-0.55", "pitch"),
+    ("--pitch", "0", "pitch"),
+    ("--pitch", "nan", "--pitch"),
+    ("--pitch", "abc", "--pitch"),
+    ("--head-speed", "0", "head_speed"),
+    ("--start-turn", "1", "start_turn"),
+    ("--t-end", "1000", "times must be <="),
+    ("--t-end", "-5", "t_end"),
+    ("--step", "0", "step"),
+]
+
+
+@pytest.mark.parametrize(("option", "value", "needle"), BAD_OPTIONS)
+def test_bad_option_is_one_line_exit_2_and_no_file(tmp_path, bench_dragon, option, value, needle):
     out = tmp_path / "out"
-    done = subprocess.run(
-        [sys.executable, "-m", "experiments.cli", "q1", "--out", str(out), option, value],
-        capture_output=True,
-        text=True,
-    )
+    console = (option, value, needle) == BAD_OPTIONS[0]  # one as the console script
+    done = bench_dragon("q1", "--out", str(out), option, value, console=console)
     assert done.returncode == 2
     assert needle in done.stderr
     assert "Traceback" not in done.stderr
@@ -150,26 +146,12 @@ BAD_VALUES = [
 ]
 
 
-def _first_per_task_fast(cases: list[tuple]) -> list:
-    """Each task's first case in the fast tier, the rest (one subprocess each) in the slow."""
-    seen: set[str] = set()
-    tiered = []
-    for case in cases:
-        tiered.append(case if case[0] not in seen else pytest.param(*case, marks=pytest.mark.slow))
-        seen.add(case[0])
-    return tiered
-
-
-@pytest.mark.parametrize(("task", "option", "value", "needle"), _first_per_task_fast(BAD_VALUES))
-def test_every_task_refuses_bad_values(tmp_path, task, option, value, needle):
+@pytest.mark.parametrize(("task", "option", "value", "needle"), BAD_VALUES)
+def test_every_task_refuses_bad_values(tmp_path, bench_dragon, task, option, value, needle):
     """A one-line message naming the option, exit status 2, no traceback, no file."""
     out = tmp_path / "out"
-    done = subprocess.run(
-        [sys.executable, "-m", "experiments.cli", task, "--out", str(out), option, value],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    console = (task, option, value, needle) == BAD_VALUES[0]  # one as the console script
+    done = bench_dragon(task, "--out", str(out), option, value, console=console)
     assert done.returncode == 2, done.stderr
     message = done.stderr.strip().splitlines()[-1]  # after the progress lines or the usage
     assert needle in message
@@ -178,14 +160,10 @@ def test_every_task_refuses_bad_values(tmp_path, task, option, value, needle):
 
 
 @pytest.mark.parametrize("task", ["q1", "q2", "q3", "q4", "all"])
-def test_output_path_that_is_a_file(tmp_path, task):
+def test_output_path_that_is_a_file(tmp_path, bench_dragon, task):
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
-    done = subprocess.run(
-        [sys.executable, "-m", "experiments.cli", task, "--out", str(blocker / "out")],
-        capture_output=True,
-        text=True,
-    )
+    done = bench_dragon(task, "--out", str(blocker / "out"), console=task == "q1")
     assert done.returncode == 2
     assert "does not exist" in done.stderr or "not a directory" in done.stderr
     assert "Traceback" not in done.stderr
@@ -251,24 +229,11 @@ def test_every_task_takes_the_dragon_and_a_scenario_file(capsys, task):
     assert "--hole-offset" in text and "--scenario" in text
 
 
-def test_all_takes_only_the_dragon_from_a_scenario_file(tmp_path):
+def test_all_takes_only_the_dragon_from_a_scenario_file(tmp_path, bench_dragon):
     path = tmp_path / "s.toml"
     path.write_text("pitch = 0.6\n", encoding="utf-8")
     out = tmp_path / "out"
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "experiments.cli",
-            "all",
-            "--scenario",
-            str(path),
-            "--out",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    done = bench_dragon("all", "--scenario", str(path), "--out", str(out))
     assert done.returncode == 2
     assert "unknown key 'pitch'; allowed keys: n_benches, head_length" in done.stderr
     assert not out.exists()

@@ -79,11 +79,12 @@ BAD_FILES = [
 
 
 @pytest.mark.parametrize(("text", "needle"), BAD_FILES)
-def test_a_bad_file_is_one_line_exit_2_and_no_output(tmp_path, text, needle):
+def test_a_bad_file_is_one_line_exit_2_and_no_output(tmp_path, bench_dragon, text, needle):
     path = tmp_path / "bad.toml"
     path.write_text(text, encoding="utf-8")
     out = tmp_path / "out"
-    done = _cli("q2", "--scenario", str(path), "--out", str(out))
+    console = (text, needle) == BAD_FILES[0]  # one case as the console script (conftest)
+    done = bench_dragon("q2", "--scenario", str(path), "--out", str(out), console=console)
     assert done.returncode == 2, done.stderr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0] and str(path) in lines[0], done.stderr

@@ -128,14 +128,8 @@ def _lines(path: Path) -> list[str]:
     return path.read_text(encoding="utf-8").splitlines() if path.exists() else []
 
 
-def test_cli_refuses_a_bad_grid_with_one_line(tmp_path):
-    done = subprocess.run(
-        [sys.executable, "-m", "experiments.cli", "study", "q2", "--vary", "pitch=abc"]
-        + ["--out", str(tmp_path / "out")],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
+def test_cli_refuses_a_bad_grid_with_one_line(tmp_path, bench_dragon):
+    done = bench_dragon("study", "q2", "--vary", "pitch=abc", "--out", str(tmp_path / "out"))
     assert done.returncode == 2 and "--vary pitch: expected a range" in done.stderr
     assert not (tmp_path / "out").exists()
 
