@@ -49,6 +49,9 @@ ZOOM_HALF_WIDTH = 0.6
 """Half width (s) of the figure's zoom on the peak."""
 ZOOM_HANDLES = 9
 """Handles 0 .. ZOOM_HANDLES - 1 are drawn one by one in the zoom."""
+MARGINS = {"left": 0.05, "right": 0.945, "bottom": 0.115, "top": 0.875, "wspace": 0.09}
+"""The figure's margins (fractions of its 14 x 5.2 in): ``tight_layout``'s on the contest,
+with room for wider tick labels (a limit of 100 m/s). It took 0.2 s of q5's 5 s to find them."""
 
 
 def run(
@@ -282,7 +285,7 @@ def speeds_figure(result: SpeedLimit) -> plt.Figure:
         f"{result.peak.ratio:.6f} = {result.max_head_speed:.6f} m/s",
         fontsize=11,
     )
-    fig.tight_layout()
+    fig.subplots_adjust(**MARGINS)
     return fig
 
 
