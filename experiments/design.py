@@ -7,6 +7,10 @@ scenario's head speed), checks each optimum and the contest's curve with the
 independent numpy tools (``solvers.independent.design_check``: the whole
 passage's peak speed ratio, sampled exact gaps and the exact certificate), and
 writes ``design.json`` and ``design_curves.png``.
+
+With ``grid_levels`` >= 1, B and A are also checked against the brute-force
+grid and by perturbations before anything is built on them; the loop is local,
+so where the grid finds a better design the loop runs again from it.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from experiments.progress import Progress
 from experiments.tasks import BY_NAME
 from experiments.viewer import design_viewer_html
 from formulation.turnaround import TurnaroundGeometry
+from formulation.turnaround_design import DESIGN_NAMES
 from solvers.independent.design_check import (
     brute_force_grid,
     check_design,
@@ -53,6 +58,12 @@ def run(
     progress: Progress | None = None,
 ) -> dict:
     """Solve problems B and A, check them independently, write design.json and the figure.
+
+    With ``settings.grid_levels`` >= 1 the brute-force grid and the perturbation
+    check (:func:`_optimality`) come right after the multi-start, because the
+    front (problem C), the independent sections and the figures are built on B
+    and A, and the grid may replace either of them (a restart of the loop from
+    the grid's best design).
 
     Raises
     ------
@@ -89,6 +100,18 @@ def run(
             }
             checked = pool.submit(_evidence, scenario, contest_design, limit_ratio)
             fastest, shortest = _solved(jobs, scenario, settings, limit_ratio)
+        optimality = {}
+        if settings.grid_levels:
+            with progress.step(
+                f"B and A: brute-force grid and perturbations, the exchange loop restarted from "
+                f"the grid's best where it is better ({side_by_side})"
+            ):
+                grids = {
+                    name: pool.submit(_optimality, name, found, scenario, settings, limit_ratio)
+                    for name, found in (("fastest", fastest), ("shortest", shortest))
+                }
+                fastest, optimality["fastest"] = grids["fastest"].result()
+                shortest, optimality["shortest"] = grids["shortest"].result()
         with progress.step(
             f"problem C: {settings.pareto_points} bounds of the front, each checked by the peak "
             f"search and sampled gaps; the contest's curve, B and A checked: peak search, gaps, "
@@ -113,14 +136,8 @@ def run(
             results = {name: job.result() for name, job in checks.items()}
             contest = checked.result()
             points = [job.result() for job in point_jobs]
-        if settings.grid_levels:
-            with progress.step(f"B and A: brute-force grid and perturbations ({side_by_side})"):
-                grids = {
-                    name: pool.submit(_optimality, name, found, scenario, settings, limit_ratio)
-                    for name, found in (("fastest", fastest), ("shortest", shortest))
-                }
-                for name, job in grids.items():
-                    results[name].update(job.result())
+    for name, found in optimality.items():
+        results[name].update(found)
     summary = {
         "task": "design",
         "scenario": BY_NAME["design"].section(scenario, settings),
@@ -296,53 +313,142 @@ GRID_TOL = {"shortest": 1e-6, "fastest": 1e-9}
 """How much better (m of L, or of rho*) than the NLP's optimum a grid point may be."""
 
 
-def _optimality(problem: str, found: DesignOptimum, scenario, settings, limit_ratio) -> dict:
-    """The brute-force grid and the perturbation check of one optimum; raise if beaten.
+def _optimality(
+    problem: str, found: DesignOptimum, scenario, settings, limit_ratio: float
+) -> tuple[DesignOptimum, dict]:
+    """The brute-force grid and the perturbation check of one optimum, and the optimum kept.
+
+    The exchange loop is local: when an admissible grid point beats its optimum
+    by more than ``GRID_TOL``, the loop runs again from that point
+    (:func:`_restart`) and the better of the two optima is kept, then checked
+    again against the same grid and by perturbations.
+
+    Returns
+    -------
+    tuple
+        The optimum kept (the multi-start's, or the restart's with the
+        multi-start's record) and the ``brute_force_grid``, ``perturbations``
+        and ``grid_restart`` (None if no restart was needed) entries of its
+        section.
 
     Raises
     ------
     RuntimeError
-        If an admissible grid point or neighbour beats the NLP's optimum.
+        If the optimum kept is still beaten by the grid or a perturbed design,
+        or the restart failed (naming the loop's optimum and the restart).
     """
     common = (scenario.pitch, scenario.radius, scenario.dragon)
     grid = brute_force_grid(
         *common, limit_ratio=limit_ratio, problem=problem, levels=settings.grid_levels
     )
-    value = found.length if problem == "shortest" else found.peak_ratio
-    beaten = not no_better_than(grid, value, GRID_TOL[problem])
-    moved = perturbation_check(
-        *common, tuple(found.design.values()), problem=problem, limit_ratio=limit_ratio,
-        steps=(1e-3,),
+    kept, restart = found, None
+    if _beaten(grid, found):
+        restart = _restart(problem, grid, scenario, settings, limit_ratio)
+        kept = _better(problem, found, restart)
+    moved = None
+    if not _beaten(grid, kept):
+        moved = perturbation_check(
+            *common, tuple(kept.design.values()), problem=problem, limit_ratio=limit_ratio,
+            steps=(1e-3,),
+        )  # fmt: skip
+    if moved is None or not moved.locally_optimal:
+        raise RuntimeError(_beaten_message(problem, found, grid, restart, moved))
+    return kept, {
+        "brute_force_grid": _grid_entry(grid, settings.grid_levels),
+        "perturbations": _perturbation_entry(moved),
+        "grid_restart": None if restart is None else _restart_entry(restart),
+    }
+
+
+def _beaten(grid, found: DesignOptimum) -> bool:
+    """Whether an admissible grid point beats ``found`` by more than ``GRID_TOL``."""
+    value = found.length if grid.problem == "shortest" else found.peak_ratio
+    return not no_better_than(grid, value, GRID_TOL[grid.problem])
+
+
+def _restart(problem: str, grid, scenario, settings, limit_ratio: float) -> tuple:
+    """(start, optimum or DesignError): the exchange loop from the grid's best design.
+
+    The start's ratio is clipped into the ratio bracket (the grid's own bracket
+    is :func:`default_bounds`'), as the multi-start's starts are.
+    """
+    best = grid.best
+    start = (best.entry_theta, best.exit_theta, min(max(best.ratio, settings.min_ratio),
+                                                        settings.max_ratio))  # fmt: skip
+    found = optimise_or_error(
+        problem, start=start, limit_ratio=limit_ratio,
+        ratio_bounds=(settings.min_ratio, settings.max_ratio),
+        pitch=scenario.pitch, radius=scenario.radius, dragon=scenario.dragon,
     )  # fmt: skip
-    if beaten or not moved.locally_optimal:
-        by = (
-            f"the brute-force grid's best {grid.objective(grid.best)!r}"
-            if beaten
-            else "a perturbed design"
-        )
-        raise RuntimeError(f"the {problem} design {found.design} is beaten by {by}")
+    return start, found
+
+
+def _better(problem: str, found: DesignOptimum, restart: tuple) -> DesignOptimum:
+    """The better of the multi-start's optimum and the restart's, with the multi-start's record."""
+    again = restart[1]
+    if isinstance(again, DesignError):
+        return found
+    key = (lambda f: f.length) if problem == "shortest" else (lambda f: f.peak_ratio)
+    if key(again) >= key(found):
+        return found
+    starts = found.extra.get("starts", [])
+    return dataclasses.replace(again, extra={**again.extra, "starts": starts})
+
+
+def _beaten_message(problem: str, found: DesignOptimum, grid, restart, moved) -> str:
+    """Why the optimum of ``problem`` is refused, naming the loop's and the restart's."""
+    objective = grid.objective(grid.best) if grid.best is not None else None
+    if restart is None:
+        by = f"the brute-force grid's best {objective!r}" if moved is None else "a perturbed design"
+        return f"the {problem} design {found.design} is beaten by {by}"
+    start, again = restart
+    said = (
+        f"the {problem} design {found.design} is beaten by the brute-force grid's best "
+        f"{objective!r}, and the exchange loop restarted from the grid's best {start}"
+    )
+    if isinstance(again, DesignError):
+        return f"{said} failed: {again}"
+    value = again.length if problem == "shortest" else again.peak_ratio
+    why = "a perturbed design beats it" if moved is not None else "the grid's best still beats it"
+    return f"{said} ended at {again.design} with {value!r}: {why}"
+
+
+def _grid_entry(grid, levels: int) -> dict:
     best = grid.best
     return {
-        "brute_force_grid": {
-            "levels": settings.grid_levels,
-            "points": len(grid.points),
-            "full_checks": grid.n_full_checks,
-            "best": None if best is None else dataclasses.asdict(best),
-            "none_better_beyond": GRID_TOL[problem],
-            "seconds": grid.seconds,
-        },
-        "perturbations": {
-            "locally_optimal": moved.locally_optimal,
-            "neighbours": [
-                {
-                    "variable": n.variable,
-                    "delta": n.delta,
-                    "status": n.status,
-                    "objective": n.objective,
-                }
-                for n in moved.neighbours
-            ],  # fmt: skip
-        },
+        "levels": levels,
+        "points": len(grid.points),
+        "full_checks": grid.n_full_checks,
+        "best": None if best is None else dataclasses.asdict(best),
+        "none_better_beyond": GRID_TOL[grid.problem],
+        "seconds": grid.seconds,
+    }
+
+
+def _perturbation_entry(moved) -> dict:
+    return {
+        "locally_optimal": moved.locally_optimal,
+        "neighbours": [
+            {
+                "variable": n.variable,
+                "delta": n.delta,
+                "status": n.status,
+                "objective": n.objective,
+            }
+            for n in moved.neighbours
+        ],  # fmt: skip
+    }
+
+
+def _restart_entry(restart: tuple) -> dict:
+    """The restart from the grid's best: its start and the optimum it reached."""
+    start, again = restart
+    return {
+        "start": dict(zip(DESIGN_NAMES, start, strict=True)),
+        "design": again.design,
+        "length_m": again.length,
+        "peak_speed_ratio": again.peak_ratio,
+        "seconds": again.seconds,
     }
 
 

@@ -238,9 +238,11 @@ def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
         key = "length_m" if found is shortest else "peak_speed_ratio"
         assert found[key] == min(start[key] for start in tried)
         _near_pair_is_held(found)
-        # The grid and the perturbations found nothing better (the run raises otherwise).
+        # The grid and the perturbations found nothing better (the run raises otherwise),
+        # so the loop did not run again from the grid's best.
         assert found["perturbations"]["locally_optimal"]
         assert found["brute_force_grid"]["full_checks"] >= 1
+        assert found["grid_restart"] is None
     # B lets the head go faster than the contest curve; A is shorter and within the limit.
     assert fastest["independent"]["peak_ratio"] < contest["peak_ratio"]
     assert shortest["independent"]["peak_ratio"] <= summary["limit_ratio"]
@@ -249,6 +251,38 @@ def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
     ends = summary["pareto_front"]
     assert [p["label"] for p in ends] == ["B", "A"]
     assert ends[1]["length_m"] < ends[0]["length_m"]
+
+
+@pytest.mark.slow
+def test_a_grid_point_better_than_the_loop_restarts_the_loop_there() -> None:
+    """On 8 benches the loop's A (8.327664 m, the contest dragon's) is beaten by the grid.
+
+    A deep exit that only a short dragon can use (with a 10th bench the head would
+    touch it) is shorter: the brute-force grid finds it, the loop runs again from
+    the grid's best and ends shorter still. The kept design is checked here by the
+    independent numpy check, not by the loop's own numbers.
+    """
+    from experiments.design import GRID_TOL, _optimality
+    from formulation.dragon import Dragon
+    from solvers.independent.design_check import check_design
+    from solvers.scenario import DesignScenario, DesignSettings
+    from solvers.tasks.turnaround_design import optimise_design
+
+    dragon = Dragon(n_benches=8)
+    found = optimise_design("shortest", PITCH, RADIUS, dragon, 2.0)  # the symmetric start
+    scenario, settings = DesignScenario(dragon=dragon), DesignSettings(grid_levels=1)
+    kept, entries = _optimality("shortest", found, scenario, settings, 2.0)
+    grid_best, restart = entries["brute_force_grid"]["best"], entries["grid_restart"]
+    assert grid_best["status"] == "admissible" and grid_best["length"] < found.length
+    assert restart["start"] == {k: grid_best[k] for k in ("entry_theta", "exit_theta", "ratio")}
+    assert (restart["design"], restart["length_m"]) == (kept.design, kept.length)
+    assert kept.length <= grid_best["length"] + GRID_TOL["shortest"]
+    assert entries["perturbations"]["locally_optimal"]
+    check = check_design(PITCH, RADIUS, *kept.design.values(), dragon, limit_ratio=2.0)
+    assert check.admissible, check.as_dict()
+    assert abs(check.length - kept.length) <= 1e-9
+    assert abs(check.peak_ratio - kept.peak_ratio) <= 1e-9
+    assert check.peak_ratio <= 2.0 + 1e-9
 
 
 def test_a_design_ending_a_rounding_step_beyond_its_bound_is_put_back_on_it() -> None:

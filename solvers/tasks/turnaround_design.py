@@ -85,6 +85,11 @@ KINK_TOL = 1e-7
 NEAR_KINK = 1e-3
 """A smooth peak with a handle this close (m) to a joint may be about to become a kink as
 the design moves; when the NLP fails with it, the loop tracks it as the kink instead."""
+STALL_NEAR_KINK = 0.05
+"""Before the loop gives up (the trust region would shrink below MIN_SCALE), the tracked
+peaks with a handle this close (m) to a joint become kinks instead, once: a smooth maximum
+beside a joint can vanish into the kink while still a centimetre from it (it merges with the
+minimum between them), so NEAR_KINK does not see it, and every step across that point fails."""
 DESIGN_STEP = np.array([1.0, 1.0, 0.5])
 """Largest change of (theta_E, theta_X, k) in one exchange round (a trust region)."""
 ACCEPT_SLACK = 1e-3
@@ -256,10 +261,16 @@ def _crossing(
 
 
 def _kind(
-    curve: reference.SCurve, dragon: Dragon, handle: int, moment: float, kinks: frozenset[int]
+    curve: reference.SCurve,
+    dragon: Dragon,
+    handle: int,
+    moment: float,
+    kinks: frozenset[int],
+    near_kink: float = NEAR_KINK,
 ) -> PeakMoment:
-    """A kink if a handle is on a joint at the peak (or near one, for a handle in ``kinks``)."""
-    tols = (KINK_TOL, NEAR_KINK) if handle in kinks else (KINK_TOL,)
+    """A kink if a handle is on a joint at the peak (or within ``near_kink`` of one, for a
+    handle in ``kinks``)."""
+    tols = (KINK_TOL, near_kink) if handle in kinks else (KINK_TOL,)
     return PeakMoment(handle, _crossing(curve, dragon, handle, moment, tols))
 
 
@@ -269,6 +280,7 @@ def _candidates(
     step: float,
     keep: frozenset[int] = frozenset(),
     kinks: frozenset[int] = frozenset(),
+    near_kink: float = NEAR_KINK,
 ) -> list[tuple[PeakMoment, float, float]]:
     """The peaks to track: the handles near the top of the scan, those in ``keep``, and
     the scan's suspected spikes (``kinks``: see :func:`_kind`)."""
@@ -286,7 +298,7 @@ def _candidates(
             continue  # the suspect was a steep flank, not a hill of its own
         if any(_tied(moment, ratio, other, value) for _, other, value in found):
             continue  # the same peak as a handle ahead's: a bench with both ends on one arc
-        found.append((_kind(scan.curve, dragon, k, moment, kinks), moment, ratio))
+        found.append((_kind(scan.curve, dragon, k, moment, kinks, near_kink), moment, ratio))
     return found
 
 
@@ -294,14 +306,16 @@ class _IrregularError(RuntimeError):
     """A design's chain has no transversal root somewhere (the message says where)."""
 
 
-def _look(geometry, dragon, step, keep, kinks, pairs) -> tuple[list, tuple[NearMoment, ...]]:
+def _look(
+    geometry, dragon, step, keep, kinks, pairs, near_kink=NEAR_KINK
+) -> tuple[list, tuple[NearMoment, ...]]:
     """The peaks to track and the near pairs of a design (:func:`_candidates`, :func:`_scan`).
 
     Raises :class:`_IrregularError` if the numpy chain fails anywhere.
     """
     scan = _scan(geometry, dragon, step, pairs)
     try:
-        return _candidates(scan, dragon, step, keep, kinks), scan.nears
+        return _candidates(scan, dragon, step, keep, kinks, near_kink), scan.nears
     except RuntimeError as error:
         raise _IrregularError(str(error)) from error
 
@@ -311,13 +325,15 @@ def _scout(dragon: Dragon, active: frozenset[int]) -> Dragon:
     return prefix_dragon(dragon, max((SCOUT_BENCHES, *active)) + 1)
 
 
-def _near_kinks(geometry: TurnaroundGeometry, dragon: Dragon, peaks: dict) -> frozenset[int]:
-    """Handles of the tracked peaks at which some handle is within NEAR_KINK of a joint."""
+def _near_kinks(
+    geometry: TurnaroundGeometry, dragon: Dragon, peaks: dict, tol: float = NEAR_KINK
+) -> frozenset[int]:
+    """Handles of the tracked peaks at which some handle is within ``tol`` (m) of a joint."""
     curve = reference_curve(geometry)
     return frozenset(
         peak.handle
         for peak, moment in peaks.items()
-        if _crossing(curve, dragon, peak.handle, moment, (NEAR_KINK,)) is not None
+        if _crossing(curve, dragon, peak.handle, moment, (tol,)) is not None
     )
 
 
@@ -421,6 +437,7 @@ def optimise_design(
     z, pinned = None, True
     active: frozenset[int] = frozenset()
     kinks: frozenset[int] = frozenset()  # handles whose near-joint peaks are kinks
+    near_kink = NEAR_KINK  # how near; STALL_NEAR_KINK once the loop has stalled
     toggled: set[tuple] = set()  # the bases at which a failure has changed their kind
     base_top = math.inf
     solved = (None, None, ())  # the last successful solve: its model, solution and near pairs
@@ -430,7 +447,7 @@ def optimise_design(
         geometry = design_curve(pitch, radius, design)
         try:
             scout = _scout(dragon, active)
-            found, nears = _look(geometry, scout, step, active, kinks, use_nears)
+            found, nears = _look(geometry, scout, step, active, kinks, use_nears, near_kink)
             if (
                 z is not None
                 and not pinned
@@ -438,7 +455,7 @@ def optimise_design(
             ):
                 # The scout saw nothing new and the step was free: the loop may stop, once
                 # the whole dragon agrees.
-                found, nears = _look(geometry, dragon, step, active, kinks, True)
+                found, nears = _look(geometry, dragon, step, active, kinks, True, near_kink)
         except _IrregularError as error:  # the chain has no transversal root somewhere
             exchanges.append({"design": _named(design), "irregular": str(error)})
             if base is None:
@@ -467,7 +484,7 @@ def optimise_design(
                 active, design, scale, pinned = active | learned, base, scale / 4, True
                 geometry = design_curve(pitch, radius, base)
                 scout = _scout(dragon, active)
-                found, nears = _look(geometry, scout, step, active, kinks, use_nears)
+                found, nears = _look(geometry, scout, step, active, kinks, use_nears, near_kink)
                 if progress:
                     progress(f"{problem}: rejected (new peaks); trust region {scale:g}")
             else:
@@ -491,7 +508,7 @@ def optimise_design(
             solution = solver.solve(x0, p, lbg, ubg, lbx, ubx)
         except SolveError as error:
             exchanges.append({"design": _named(base), "nlp_failed": str(error), "scale": scale})
-            near = _near_kinks(base_geometry, dragon, peaks)
+            near = _near_kinks(base_geometry, dragon, peaks, near_kink)
             if near and tuple(base) not in toggled:
                 # A peak beside a joint: a smooth maximum the step would carry onto the
                 # joint, or a kink whose maximum leaves it. Tracked as the other kind, from
@@ -503,6 +520,17 @@ def optimise_design(
                     progress(f"{problem}: NLP failed ({error.status}); the peaks of handles "
                              f"{sorted(near)} change kind")  # fmt: skip
                 continue
+            if scale / 4 < MIN_SCALE and near_kink < STALL_NEAR_KINK:
+                folded = _near_kinks(base_geometry, dragon, peaks, STALL_NEAR_KINK)
+                if folded:
+                    # About to stall beside a joint: those peaks become kinks, once, from the
+                    # same base and trust region.
+                    near_kink, kinks = STALL_NEAR_KINK, kinks | folded
+                    design, pinned = base, True
+                    if progress:
+                        progress(f"{problem}: NLP failed ({error.status}) again; the peaks of "
+                                 f"handles {sorted(folded)} become kinks")  # fmt: skip
+                    continue
             # A tracked moment near a singular chain: try a smaller step from the base.
             if progress:
                 progress(f"{problem}: NLP failed ({error.status}); trust region {scale / 4:g}")
