@@ -93,15 +93,24 @@ def pair_separations(
     """:func:`separation` of every pair (i, j), bench k pinned at handles k and k + 1.
 
     ``x``, ``y`` are the handles' coordinates, ``angles[p]``, ``offsets[p]`` the
-    line of pair p. A bench in several pairs gets its corners built once: the
-    expressions are shared, which halved the time to build them (0.55 s for the
-    shortest turnaround's pairs), and the values are the same.
+    line of pair p. Returns one column: pair 0's 8 expressions, then pair 1's, ...
+
+    The corners of the benches in the pairs and the separations are built as
+    vectors, one element per bench or pair, the same operations on each element
+    as :func:`bench_corners` and :func:`separation` on one: the same expressions
+    and values, bit for bit, built by CasADi in one call per operation instead
+    of one Python call per bench and pair (the shortest turnaround's 185 pairs:
+    0.35 s -> 0.006 s).
     """
-    corners: dict[int, list[tuple[ca.SX, ca.SX]]] = {}
-
-    def of(k: int) -> list[tuple[ca.SX, ca.SX]]:
-        if k not in corners:
-            corners[k] = bench_corners((x[k], y[k]), (x[k + 1], y[k + 1]), dragon)
-        return corners[k]
-
-    return [separation(of(i), of(j), angles[p], offsets[p]) for p, (i, j) in enumerate(pairs)]
+    if not pairs:
+        return []
+    benches = sorted({k for pair in pairs for k in pair})
+    at = {k: n for n, k in enumerate(benches)}
+    behind = [k + 1 for k in benches]
+    corners = bench_corners((x[benches], y[benches]), (x[behind], y[behind]), dragon)
+    a, b = [at[i] for i, _ in pairs], [at[j] for _, j in pairs]
+    rows = separation(
+        [(cx[a], cy[a]) for cx, cy in corners], [(cx[b], cy[b]) for cx, cy in corners],
+        angles, offsets,
+    )  # fmt: skip
+    return [ca.vec(ca.reshape(rows, len(pairs), 8).T)]  # corner by corner -> pair by pair
