@@ -338,9 +338,11 @@ def _optimality(
         or the restart failed (naming the loop's optimum and the restart).
     """
     common = (scenario.pitch, scenario.radius, scenario.dragon)
+    bounds = _grid_bounds(scenario, settings)
     grid = brute_force_grid(
-        *common, limit_ratio=limit_ratio, problem=problem, levels=settings.grid_levels
-    )
+        *common, limit_ratio=limit_ratio, problem=problem, bounds=bounds,
+        levels=settings.grid_levels,
+    )  # fmt: skip
     kept, restart = found, None
     if _beaten(grid, found):
         restart = _restart(problem, grid, scenario, settings, limit_ratio)
@@ -349,7 +351,7 @@ def _optimality(
     if not _beaten(grid, kept):
         moved = perturbation_check(
             *common, tuple(kept.design.values()), problem=problem, limit_ratio=limit_ratio,
-            steps=(1e-3,),
+            steps=(1e-3,), bounds=bounds,
         )  # fmt: skip
     if moved is None or not moved.locally_optimal:
         raise RuntimeError(_beaten_message(problem, found, grid, restart, moved))
@@ -360,6 +362,18 @@ def _optimality(
     }
 
 
+def _grid_bounds(scenario, settings) -> tuple[tuple[float, float], ...]:
+    """The design space of the grid and the perturbations: the disc's angles, and the ratio
+    bracket the loop may use, narrowed to the grid's default ratios (``default_bounds``: 0.25
+    to 4) where it is wider; a bracket outside those is searched as given. The checks then
+    never hold against the loop a design it may not use."""
+    angles, angles_x, (grid_lo, grid_hi) = default_bounds(scenario.pitch, scenario.radius)
+    lo, hi = max(settings.min_ratio, grid_lo), min(settings.max_ratio, grid_hi)
+    if lo >= hi:
+        lo, hi = settings.min_ratio, settings.max_ratio
+    return angles, angles_x, (lo, hi)
+
+
 def _beaten(grid, found: DesignOptimum) -> bool:
     """Whether an admissible grid point beats ``found`` by more than ``GRID_TOL``."""
     value = found.length if grid.problem == "shortest" else found.peak_ratio
@@ -367,14 +381,10 @@ def _beaten(grid, found: DesignOptimum) -> bool:
 
 
 def _restart(problem: str, grid, scenario, settings, limit_ratio: float) -> tuple:
-    """(start, optimum or DesignError): the exchange loop from the grid's best design.
-
-    The start's ratio is clipped into the ratio bracket (the grid's own bracket
-    is :func:`default_bounds`'), as the multi-start's starts are.
-    """
+    """(start, optimum or DesignError): the exchange loop from the grid's best design (which
+    lies in the loop's ratio bracket: :func:`_grid_bounds`)."""
     best = grid.best
-    start = (best.entry_theta, best.exit_theta, min(max(best.ratio, settings.min_ratio),
-                                                        settings.max_ratio))  # fmt: skip
+    start = (best.entry_theta, best.exit_theta, best.ratio)
     found = optimise_or_error(
         problem, start=start, limit_ratio=limit_ratio,
         ratio_bounds=(settings.min_ratio, settings.max_ratio),
@@ -398,9 +408,8 @@ def _better(problem: str, found: DesignOptimum, restart: tuple) -> DesignOptimum
 def _beaten_message(problem: str, found: DesignOptimum, grid, restart, moved) -> str:
     """Why the optimum of ``problem`` is refused, naming the loop's and the restart's."""
     objective = grid.objective(grid.best) if grid.best is not None else None
-    if restart is None:
-        by = f"the brute-force grid's best {objective!r}" if moved is None else "a perturbed design"
-        return f"the {problem} design {found.design} is beaten by {by}"
+    if restart is None:  # the grid did not beat it, so a perturbation did
+        return f"the {problem} design {found.design} is beaten by a perturbed design"
     start, again = restart
     said = (
         f"the {problem} design {found.design} is beaten by the brute-force grid's best "
@@ -426,6 +435,7 @@ def _grid_entry(grid, levels: int) -> dict:
 
 
 def _perturbation_entry(moved) -> dict:
+    """The perturbation check's verdict and every neighbour's, as plain JSON."""
     return {
         "locally_optimal": moved.locally_optimal,
         "neighbours": [

@@ -560,7 +560,8 @@ class DesignSettings:
     grid_levels: int = _count_field(
         0,
         "refinement levels of the brute-force grid, which also turns on the perturbation "
-        "check (0: neither; minutes at contest scale)",
+        "check and restarts the loop from the grid's best where that is better (0: neither; "
+        "minutes at contest scale)",
         0,
         8,
     )

@@ -253,6 +253,22 @@ def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
     assert ends[1]["length_m"] < ends[0]["length_m"]
 
 
+@pytest.mark.parametrize(
+    ("bracket", "ratios"),
+    [((0.1, 10.0), (0.25, 4.0)), ((0.5, 2.0), (0.5, 2.0)), ((6.0, 8.0), (6.0, 8.0))],
+)
+def test_the_grid_searches_only_ratios_the_loop_may_use(bracket, ratios) -> None:
+    """The grid's own ratios (0.25 to 4) where the bracket is wider, the bracket where it is
+    narrower, and a bracket outside them as given; the angles are the disc's."""
+    from experiments.design import _grid_bounds
+    from solvers.independent.design_check import MIN_ANGLE
+    from solvers.scenario import DesignScenario, DesignSettings
+
+    settings = DesignSettings(min_ratio=bracket[0], max_ratio=bracket[1])
+    bounds = _grid_bounds(DesignScenario(), settings)
+    assert bounds == ((MIN_ANGLE, THETA_MAX), (MIN_ANGLE, THETA_MAX), ratios)
+
+
 @pytest.mark.slow
 def test_a_grid_point_better_than_the_loop_restarts_the_loop_there() -> None:
     """On 8 benches the loop's A (8.327664 m, the contest dragon's) is beaten by the grid.

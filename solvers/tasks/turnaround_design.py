@@ -87,9 +87,10 @@ NEAR_KINK = 1e-3
 the design moves; when the NLP fails with it, the loop tracks it as the kink instead."""
 STALL_NEAR_KINK = 0.05
 """Before the loop gives up (the trust region would shrink below MIN_SCALE), the tracked
-peaks with a handle this close (m) to a joint become kinks instead, once: a smooth maximum
-beside a joint can vanish into the kink while still a centimetre from it (it merges with the
-minimum between them), so NEAR_KINK does not see it, and every step across that point fails."""
+peaks with a handle this close (m) to a joint become kinks instead, once, and this distance
+replaces NEAR_KINK for the rest of the loop: a smooth maximum beside a joint can vanish into
+the kink while still a centimetre from it (it merges with the minimum between them), so
+NEAR_KINK does not see it, and every step across that point fails."""
 DESIGN_STEP = np.array([1.0, 1.0, 0.5])
 """Largest change of (theta_E, theta_X, k) in one exchange round (a trust region)."""
 ACCEPT_SLACK = 1e-3
@@ -526,6 +527,7 @@ def optimise_design(
                     # About to stall beside a joint: those peaks become kinks, once, from the
                     # same base and trust region.
                     near_kink, kinks = STALL_NEAR_KINK, kinks | folded
+                    toggled.add(tuple(base))  # a failure here must not turn them back
                     design, pinned = base, True
                     if progress:
                         progress(f"{problem}: NLP failed ({error.status}) again; the peaks of "
