@@ -14,6 +14,7 @@ a fresh document whose scripts all run, with no storage or cache shared with the
 from __future__ import annotations
 
 import base64
+import fcntl
 import json
 import os
 import subprocess
@@ -31,6 +32,13 @@ DUMP_DOM = (
 """What ``--dump-dom`` prints (the doctype, then the ``<html>`` element)."""
 
 
+def _above_nine(fd: int) -> int:
+    """``fd`` moved to a descriptor number above 9 (the original is closed)."""
+    moved = fcntl.fcntl(fd, fcntl.F_DUPFD_CLOEXEC, 10)
+    os.close(fd)
+    return moved
+
+
 class Browser:
     """A headless Chromium process; :meth:`dump_dom` and :meth:`screenshot` load a page each.
 
@@ -44,22 +52,30 @@ class Browser:
         self._stderr = workdir / "chromium-stderr.txt"
         commands, self._out = os.pipe()  # we write, Chromium reads on its fd 3
         self._in, replies = os.pipe()  # Chromium writes on its fd 4, we read
+        # above 9, so that moving them onto 3 and 4 cannot overwrite or close one of them
+        commands, replies = (_above_nine(fd) for fd in (commands, replies))
 
         # Chromium wants the pipe on exactly fds 3 and 4, and ``pass_fds`` keeps a descriptor's
         # number: bash (dash takes one-digit fds only) moves them there and becomes Chromium.
         # (A preexec_fn would run Python in the child of a process with threads: not safe.)
         move = f'exec "$@" 3<&{commands} 4>&{replies} {commands}<&- {replies}>&-'
-        with open(self._stderr, "wb") as stderr:
-            self.process = subprocess.Popen(
-                ["bash", "-c", move, "bash", binary, "--headless", "--remote-debugging-pipe"]
-                + [*flags, "about:blank"],
-                stdin=subprocess.DEVNULL,
-                stdout=subprocess.DEVNULL,
-                stderr=stderr,
-                pass_fds=(commands, replies),
-            )
-        os.close(commands)
-        os.close(replies)
+        try:
+            with open(self._stderr, "wb") as stderr:
+                self.process = subprocess.Popen(
+                    ["bash", "-c", move, "bash", binary, "--headless", "--remote-debugging-pipe"]
+                    + [*flags, "about:blank"],
+                    stdin=subprocess.DEVNULL,
+                    stdout=subprocess.DEVNULL,
+                    stderr=stderr,
+                    pass_fds=(commands, replies),
+                )
+        except BaseException:
+            for fd in (self._out, self._in):
+                os.close(fd)
+            raise
+        finally:
+            os.close(commands)
+            os.close(replies)
         self._next_id = 0
         self._messages: list[dict[str, Any]] = []
         self._closed = False
@@ -161,11 +177,18 @@ class Browser:
             )
             self.event("Emulation.virtualTimeBudgetExpired", session, f"{url} (scripts' timers)")
             yield send
-        finally:
-            self.call("Target.closeTarget", target, url=url)
-            self.call("Target.disposeBrowserContext", {"browserContextId": context}, url=url)
-            with self._arrived:  # no command is in flight: what is left are events
-                self._messages.clear()
+        except BaseException:
+            with suppress(RuntimeError):  # the first error is the one to see, not the clean-up's
+                self._close_page(target, context, url)
+            raise
+        self._close_page(target, context, url)
+
+    def _close_page(self, target: dict, context: str, url: str) -> None:
+        """Close the tab and its browser context, and drop the events left of them."""
+        self.call("Target.closeTarget", target, url=url)
+        self.call("Target.disposeBrowserContext", {"browserContextId": context}, url=url)
+        with self._arrived:  # no command is in flight: what is left are events
+            self._messages.clear()
 
     def dump_dom(self, url: str, size: tuple[int, int] | None = None) -> str:
         """The page's DOM after its scripts ran, as ``--dump-dom`` prints it."""

@@ -120,7 +120,7 @@ def _run_small(root: Path) -> str:
 
 
 @pytest.fixture
-def bench_dragon(capsys):
+def bench_dragon(capfd):
     """``bench_dragon(*args, console=False)``: ``bench-dragon ARGS``'s exit status and output.
 
     With ``console=True`` it is the console script in its own process, as a user
@@ -129,8 +129,9 @@ def bench_dragon(capsys):
     exit status and messages, without a Python start-up (about 0.5 s) per case.
     The warnings a script would print go to its stderr here too (Python's
     default filters hide the deprecations), and an uncaught error fails the test
-    where the script would print a traceback. Each test of the command's
-    refusals runs one case as the console script and the others here.
+    where the script would print a traceback; what C code writes to the file
+    descriptors is caught too (``capfd``). Each parametrized test of the
+    command's refusals runs one case as the console script, the others here.
 
     Returns a :class:`subprocess.CompletedProcess` (``returncode``, ``stdout``,
     ``stderr``).
@@ -144,7 +145,7 @@ def bench_dragon(capsys):
             )
         from experiments.cli import main
 
-        capsys.readouterr()
+        capfd.readouterr()
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             for category in (DeprecationWarning, PendingDeprecationWarning):
@@ -153,7 +154,7 @@ def bench_dragon(capsys):
                 code = main(list(args))
             except SystemExit as stop:  # argparse's refusals
                 code = 0 if stop.code is None else stop.code if isinstance(stop.code, int) else 1
-        out, err = capsys.readouterr()
+        out, err = capfd.readouterr()
         err += "".join(
             warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line)
             for w in caught
