@@ -8,6 +8,7 @@ independent peak search on the optimum.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import casadi as ca
@@ -267,6 +268,77 @@ def test_the_grid_searches_only_ratios_the_loop_may_use(bracket, ratios) -> None
     settings = DesignSettings(min_ratio=bracket[0], max_ratio=bracket[1])
     bounds = _grid_bounds(DesignScenario(), settings)
     assert bounds == ((MIN_ANGLE, THETA_MAX), (MIN_ANGLE, THETA_MAX), ratios)
+
+
+def _optimality_with(monkeypatch, restart_result, grid_length=8.0, locally_optimal=True):
+    """``experiments.design._optimality`` of a loop optimum of L = 9 m against a stand-in grid
+    whose best is ``grid_length`` m, and a stand-in loop that returns ``restart_result``."""
+    import types
+
+    import experiments.design as design
+    from solvers.independent.design_check import GridPoint
+    from solvers.scenario import DesignScenario, DesignSettings
+
+    best = GridPoint(15.4, 8.1, 1.0, grid_length, 1.7, "value", "admissible", 1)
+    grid = types.SimpleNamespace(
+        problem="shortest", best=best, points=(best,), n_full_checks=1, seconds=0.0,
+        objective=lambda point: point.length,
+    )  # fmt: skip
+    calls = []
+    monkeypatch.setattr(design, "brute_force_grid", lambda *a, **k: grid)
+    monkeypatch.setattr(design, "no_better_than", lambda g, value, tol: value <= grid_length + tol)
+    monkeypatch.setattr(
+        design, "optimise_or_error", lambda *a, **k: calls.append(k["start"]) or restart_result
+    )
+    monkeypatch.setattr(
+        design,
+        "perturbation_check",
+        lambda *a, **k: types.SimpleNamespace(locally_optimal=locally_optimal, neighbours=()),
+    )
+    found = types.SimpleNamespace(
+        design={"entry_theta": 16.6, "exit_theta": 16.6, "ratio": 1.0}, length=9.0,
+        peak_ratio=2.0, extra={"starts": ["the multi-start's record"]},
+    )  # fmt: skip
+    settings = DesignSettings(grid_levels=1)
+    return design._optimality("shortest", found, DesignScenario(), settings, 2.0), calls
+
+
+@dataclasses.dataclass(frozen=True)
+class _Optimum:
+    """A stand-in for ``DesignOptimum``: the fields ``_optimality`` reads of a restart's."""
+
+    design: dict
+    length: float
+    peak_ratio: float = 2.0
+    seconds: float = 1.0
+    extra: dict = dataclasses.field(default_factory=dict)
+
+
+def test_a_failed_or_worse_restart_is_refused_naming_both(monkeypatch) -> None:
+    """The grid's best beats the loop; the loop restarted there fails, ends no better, or
+    ends better but a perturbed design beats it."""
+    from solvers.tasks.turnaround_design import DesignError
+
+    with pytest.raises(RuntimeError, match=r"restarted from the grid's best .* failed: stalled"):
+        _optimality_with(monkeypatch, DesignError("stalled"))
+    worse = _Optimum({"entry_theta": 15.0}, 9.5)
+    with pytest.raises(RuntimeError, match=r"ended at .* 9\.5: the grid's best still beats it"):
+        _optimality_with(monkeypatch, worse)
+    better = _Optimum({"entry_theta": 15.0}, 7.9)
+    with pytest.raises(RuntimeError, match=r"ended at .* 7\.9: a perturbed design beats it"):
+        _optimality_with(monkeypatch, better, locally_optimal=False)
+
+
+def test_a_better_restart_is_kept_with_the_multi_starts_record(monkeypatch) -> None:
+    again = _Optimum({"entry_theta": 15.5, "exit_theta": 8.2, "ratio": 1.3}, 7.5)
+    (kept, entries), calls = _optimality_with(monkeypatch, again)
+    assert calls == [(15.4, 8.1, 1.0)]  # from the grid's best
+    assert (kept.design, kept.length) == (again.design, 7.5)
+    assert kept.extra["starts"] == ["the multi-start's record"]
+    start = {"entry_theta": 15.4, "exit_theta": 8.1, "ratio": 1.0}
+    assert entries["grid_restart"]["start"] == start
+    assert entries["grid_restart"]["length_m"] == 7.5
+    assert entries["perturbations"]["locally_optimal"] is True
 
 
 @pytest.mark.slow
