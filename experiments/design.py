@@ -42,6 +42,7 @@ from solvers.tasks.turnaround_design import (
     DesignError,
     DesignOptimum,
     best_of,
+    objective,
     optimise_or_error,
     pareto_front,
     start_designs,
@@ -376,7 +377,7 @@ def _grid_bounds(scenario, settings) -> tuple[tuple[float, float], ...]:
 
 def _beaten(grid, found: DesignOptimum) -> bool:
     """Whether an admissible grid point beats ``found`` by more than ``GRID_TOL``."""
-    value = found.length if grid.problem == "shortest" else found.peak_ratio
+    value = objective(grid.problem, found)
     return not no_better_than(grid, value, GRID_TOL[grid.problem])
 
 
@@ -398,8 +399,7 @@ def _better(problem: str, found: DesignOptimum, restart: tuple) -> DesignOptimum
     again = restart[1]
     if isinstance(again, DesignError):
         return found
-    key = (lambda f: f.length) if problem == "shortest" else (lambda f: f.peak_ratio)
-    if key(again) >= key(found):
+    if objective(problem, again) >= objective(problem, found):
         return found
     starts = found.extra.get("starts", [])
     return dataclasses.replace(again, extra={**again.extra, "starts": starts})
@@ -407,17 +407,17 @@ def _better(problem: str, found: DesignOptimum, restart: tuple) -> DesignOptimum
 
 def _beaten_message(problem: str, found: DesignOptimum, grid, restart, moved) -> str:
     """Why the optimum of ``problem`` is refused, naming the loop's and the restart's."""
-    objective = grid.objective(grid.best) if grid.best is not None else None
+    beating = grid.objective(grid.best) if grid.best is not None else None
     if restart is None:  # the grid did not beat it, so a perturbation did
         return f"the {problem} design {found.design} is beaten by a perturbed design"
     start, again = restart
     said = (
         f"the {problem} design {found.design} is beaten by the brute-force grid's best "
-        f"{objective!r}, and the exchange loop restarted from the grid's best {start}"
+        f"{beating!r}, and the exchange loop restarted from the grid's best {start}"
     )
     if isinstance(again, DesignError):
         return f"{said} failed: {again}"
-    value = again.length if problem == "shortest" else again.peak_ratio
+    value = objective(problem, again)
     why = "a perturbed design beats it" if moved is not None else "the grid's best still beats it"
     return f"{said} ended at {again.design} with {value!r}: {why}"
 

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -20,16 +18,6 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "variant.toml"
 
 
-def _cli(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "experiments.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=ROOT,
-    )
-
-
 def _without_timings(value):
     """A result JSON with its wall-clock timings removed: everything else must repeat."""
     if isinstance(value, dict):
@@ -39,8 +27,9 @@ def _without_timings(value):
     return value
 
 
-def test_the_example_file_runs_and_its_values_reach_the_json(tmp_path):
-    done = _cli("q2", "--scenario", str(EXAMPLE), "--out", str(tmp_path), "--quiet")
+def test_the_example_file_runs_and_its_values_reach_the_json(tmp_path, bench_dragon):
+    args = ("q2", "--scenario", str(EXAMPLE), "--out", str(tmp_path), "--quiet")
+    done = bench_dragon(*args, console=True, timeout=600)
     assert done.returncode == 0, done.stderr
     summary = json.loads((tmp_path / "q2.json").read_text(encoding="utf-8"))
     scenario = summary["scenario"]
@@ -157,10 +146,11 @@ def test_load_scenario_reads_toml_and_the_section_of_a_result(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("task", [task.name for task in TASKS])
-def test_a_result_json_repeats_its_run_exactly(tmp_path, small_results, task):
+def test_a_result_json_repeats_its_run_exactly(tmp_path, small_results, bench_dragon, task):
     """``bench-dragon qN --scenario qN.json`` gives the same numbers, to the last bit."""
     first, second = small_results[task], tmp_path / "second"
-    again = _cli(task, "--scenario", str(first / f"{task}.json"), "--out", str(second), "--quiet")
+    args = (task, "--scenario", str(first / f"{task}.json"), "--out", str(second), "--quiet")
+    again = bench_dragon(*args, console=True, timeout=600)
     assert again.returncode == 0, again.stderr
     one, two = (
         json.loads((d / f"{task}.json").read_text(encoding="utf-8")) for d in (first, second)

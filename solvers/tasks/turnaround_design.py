@@ -689,6 +689,11 @@ def start_designs(pitch: float, radius: float) -> tuple[tuple[float, float, floa
     return (None, (top - 1.0, top, 1.0), (top, top - 1.0, 1.0))
 
 
+def objective(problem: str, found: DesignOptimum) -> float:
+    """What ``problem`` minimises: L (m) for ``"shortest"``, rho* for ``"fastest"``."""
+    return found.length if problem == "shortest" else found.peak_ratio
+
+
 def best_of(problem: str, found: list[DesignOptimum | DesignError]) -> DesignOptimum:
     """The best of the multi-start's local optima (shortest L for A, smallest rho* for B).
 
@@ -703,8 +708,7 @@ def best_of(problem: str, found: list[DesignOptimum | DesignError]) -> DesignOpt
     if not solved:
         raise DesignError(f"the {problem} design failed from every start: " + "; ".join(
             str(f) for f in found))  # fmt: skip
-    key = (lambda f: f.length) if problem == "shortest" else (lambda f: f.peak_ratio)
-    best = min(solved, key=key)
+    best = min(solved, key=lambda f: objective(problem, f))
     starts = [
         {"failed": str(f)} if isinstance(f, DesignError) else
         {"design": f.design, "length_m": f.length, "peak_speed_ratio": f.peak_ratio}
