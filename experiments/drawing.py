@@ -28,7 +28,7 @@ from types import TracebackType
 from typing import Any
 
 from experiments.atomic import atomic_write_bytes
-from experiments.pools import InProcess, abandon, side_process
+from experiments.pools import InProcess, abandon, finish, side_process
 from experiments.preload import FIGURES
 
 
@@ -96,12 +96,13 @@ class SideDrawing:
         if kind is not None:
             abandon(self._pool)
             return
+        drawn = [future for _, future in self._drawn]
         try:
             self.wait()
         except BaseException:
             abandon(self._pool)
             raise
-        self._pool.shutdown(wait=True)
+        finish(self._pool, drawn)
 
 
 @contextlib.contextmanager

@@ -12,7 +12,7 @@ import importlib
 import multiprocessing as mp
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import Any
 
@@ -36,6 +36,9 @@ class InProcess(Executor):
 
 SIDE_BY_SIDE = min(2, os.cpu_count() or 1)
 """Processes the experiment scripts use side by side by default: two, or one on one core."""
+
+MANAGER_JOIN_TIMEOUT = 5.0
+"""Longest wait (s) of :func:`abandon` for a pool's own thread to let its ended workers go."""
 
 _IN_POOL_WORKER = False
 """True in a process of a :func:`local_pool` (set by its initializer)."""
@@ -91,7 +94,9 @@ def timed(job: Callable[..., Any], /, *args: Any, **kwargs: Any) -> tuple[Any, f
 
 
 def abandon(pool: Executor) -> None:
-    """Stop ``pool`` at once: its queued jobs are cancelled and its worker processes ended.
+    """Stop ``pool`` at once: its queued jobs are cancelled, its worker processes ended.
+
+    It returns once the pool's thread has let the ended processes go.
 
     For Ctrl-C or a failure of the caller, whose pool would otherwise run every
     queued job to its end before the ``with`` block lets go. (A
@@ -101,9 +106,31 @@ def abandon(pool: Executor) -> None:
     """
     if isinstance(pool, ProcessPoolExecutor):
         workers = list((getattr(pool, "_processes", None) or {}).values())
+        manager = getattr(pool, "_executor_manager_thread", None)
         pool.shutdown(wait=False, cancel_futures=True)
         for worker in workers:
             worker.terminate()
+        if manager is not None:
+            # It joins the ended workers and closes its wake-up pipe. Left running, it
+            # may close that pipe while CPython 3.11's exit hook writes to it, which
+            # prints an OSError traceback (seen with Ctrl-C on a loaded machine).
+            manager.join(timeout=MANAGER_JOIN_TIMEOUT)
+
+
+def finish(pool: Executor, jobs: Iterable[Future]) -> None:
+    """Close ``pool``; ``jobs`` are those of its jobs that may not have ended yet.
+
+    A worker that is let go finalizes its interpreter before it exits, and
+    ``shutdown(wait=True)`` waits for that: 0.15 to 0.2 s for q2's drawing
+    process, which has matplotlib loaded, at the end of a 2.5 s task. A
+    worker whose jobs have all ended holds nothing that is not in their
+    results already, so it is ended at once instead (:func:`abandon`). A pool
+    with a job still pending or running is shut down as usual: it waits.
+    """
+    if all(job.done() for job in jobs):
+        abandon(pool)
+    else:
+        pool.shutdown(wait=True)
 
 
 def _start_worker(imports: tuple[str, ...] = ()) -> None:

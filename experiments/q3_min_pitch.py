@@ -18,7 +18,7 @@ import numpy as np
 
 from experiments.atomic import atomic_write_json
 from experiments.figures import contact_figure, plt, save_figure
-from experiments.pools import InProcess
+from experiments.pools import InProcess, finish
 from experiments.progress import Progress
 from experiments.smallest_gaps import approach_gaps
 from experiments.tasks import BY_NAME
@@ -59,6 +59,8 @@ def run(
             save_figure(_sweep_figure(found), out / "q3_pitch_sweep.png")
             save_figure(_contact_figure(found, scenario, search), out / "q3_contact.png")
             figure = _approach_figure(found, search, *approach.result())
+            if pool is not None:
+                finish(pool.executor, [approach])
             save_figure(figure, out / "q3_approach.png")
     contact = found.contact
     summary = {

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from experiments.atomic import atomic_write_json
-from experiments.pools import SIDE_BY_SIDE, InProcess, abandon, local_pool, timed
+from experiments.pools import SIDE_BY_SIDE, InProcess, abandon, finish, local_pool, timed
 from experiments.preload import preload
 from experiments.progress import Progress
 from experiments.tables import table_handles, write_table
@@ -71,10 +71,12 @@ def run(
         # the bound method: the other process imports the solvers only, not this script
         shorter = pool.submit(timed, scenario.shortest, times=times)
         try:
-            return _run(scenario, settings, Path(out), progress, times, shorter)
+            summary = _run(scenario, settings, Path(out), progress, times, shorter)
         except BaseException:  # a failure here or Ctrl-C: the other process stops too
             abandon(pool)
             raise
+        finish(pool, [shorter])
+        return summary
 
 
 def _run(

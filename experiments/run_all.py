@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from experiments.atomic import atomic_write_text
-from experiments.pools import SIDE_BY_SIDE, abandon, local_pool
+from experiments.pools import SIDE_BY_SIDE, abandon, finish, local_pool
 from experiments.progress import Progress
 from experiments.tasks import TASKS
 from formulation.dragon import CONTEST_DRAGON, Dragon
@@ -47,6 +47,7 @@ def run(dragon: Dragon, settings: None, out: Path, progress: Progress | None = N
         except BaseException:  # Ctrl-C: nothing queued is started, nothing running goes on
             abandon(pool)
             raise
+        finish(pool, jobs.values())
     if failure is not None:
         raise failure
     summaries = {}

@@ -178,6 +178,30 @@ def test_an_abandoned_pool_runs_nothing_more(tmp_path):
     assert marks[0].exists() and sum(mark.exists() for mark in marks) <= 2
 
 
+def test_finish_ends_idle_workers_at_once_and_waits_for_a_running_job(tmp_path):
+    """Every job ended: the workers are ended (SIGTERM), not let go to finalize their
+    interpreters (exit code 0). A job still running is waited for, and ends normally."""
+    import signal
+
+    import pytest
+
+    from experiments.pools import SIDE_BY_SIDE, finish, local_pool
+
+    if SIDE_BY_SIDE < 2:
+        pytest.skip("one core: no process beside this one")
+    for running in (False, True):
+        mark = tmp_path / f"running-{running}"
+        pool = local_pool(2)
+        jobs = [pool.submit(_sleep_and_mark, str(mark))]
+        if not running:
+            jobs[0].result()
+        workers = list(pool._processes.values())  # CPython's attribute, as abandon uses it
+        finish(pool, jobs)
+        assert mark.exists() and jobs[0].result() is None
+        codes = {worker.exitcode for worker in workers}
+        assert codes == ({0} if running else {-signal.SIGTERM}), (running, codes)
+
+
 def _figures_imported() -> bool:
     import sys
 
