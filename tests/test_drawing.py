@@ -138,3 +138,62 @@ def test_inside_a_pool_worker_the_figures_are_drawn_in_that_worker(tmp_path):
             "InProcess",
             *sorted(FIGURES),
         ]
+
+
+def layout_faults(fig) -> list[str]:
+    """What a figure with fixed margins may get wrong: texts sticking out of the figure,
+    and an axes' tick labels or axis label reaching into another axes' frame.
+
+    Measured on the drawn figure (its renderer's text extents), not from the margins.
+    """
+    from matplotlib.text import Text
+
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    page = fig.bbox
+    faults = []
+
+    def inside(box) -> bool:
+        return (page.x0 - 1 <= box.x0 and box.x1 <= page.x1 + 1
+                and page.y0 - 1 <= box.y0 and box.y1 <= page.y1 + 1)  # fmt: skip
+
+    axes = [(ax, axis) for ax in fig.axes for axis in (ax.xaxis, ax.yaxis)]
+    ticks = {id(label) for _, axis in axes for label in axis.get_ticklabels(which="both")}
+    for text in fig.findobj(Text):
+        if id(text) in ticks or not text.get_visible() or not text.get_text().strip():
+            continue  # tick labels are measured with their axis: only the drawn ones count
+        if not inside(text.get_window_extent(renderer)):
+            faults.append(f"{text.get_text()!r} sticks out of the figure")
+    for ax, axis in axes:
+        box = axis.get_tightbbox(renderer)  # the drawn tick labels and the axis label
+        if box is None:
+            continue
+        name = f"{type(axis).__name__} of {ax.get_title() or ax.get_label() or 'an axes'!r}"
+        if not inside(box):
+            faults.append(f"the {name} sticks out of the figure")
+        if any(other is not ax and box.overlaps(other.bbox) for other in fig.axes):
+            faults.append(f"the {name} reaches into another axes")
+    return faults
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [{}, {"head_speed": 100.0}, {"pitch": 5.0, "radius": 12.0}],
+    ids=["small-dragon", "fast-head", "wide-path"],
+)
+def test_q4_figures_with_fixed_margins_keep_every_label_inside(fields):
+    """q4's two figures use fixed margins (tight_layout's on the contest, with room): a
+    faster head (wider speed labels) or a wider path (wider coordinates) must still fit."""
+    from experiments.q4_turnaround import TABLE_TIMES, path_figure, speeds_figure, task_times
+    from formulation.dragon import Dragon
+    from solvers.scenario import TurnaroundScenario
+
+    scenario = TurnaroundScenario(dragon=Dragon(n_benches=10), **fields)
+    times = task_times(scenario)
+    motion = scenario.motion(times, verify=False).answer
+    columns = np.searchsorted(times, TABLE_TIMES[np.isin(TABLE_TIMES, times)])
+    for fig in (path_figure(scenario.geometry, motion, columns), speeds_figure(motion)):
+        try:
+            assert layout_faults(fig) == []
+        finally:
+            figures.plt.close(fig)
