@@ -1,4 +1,5 @@
-"""Figures drawn in another process (experiments.drawing): the same bytes, errors, Ctrl-C."""
+"""Figures drawn in another process (experiments.drawing): the same bytes, errors, Ctrl-C;
+and figures with fixed margins keep every label inside."""
 
 from __future__ import annotations
 
@@ -197,3 +198,18 @@ def test_q4_figures_with_fixed_margins_keep_every_label_inside(fields):
             assert layout_faults(fig) == []
         finally:
             figures.plt.close(fig)
+
+
+@pytest.mark.parametrize("limit", [2.0, 100.0])
+def test_q5_figure_with_fixed_margins_keeps_every_label_inside(limit):
+    """q5's figure has fixed margins too (``experiments.q5_speed_limit.MARGINS``): the
+    contest's limit and the largest the scenario allows (wider speed labels) must fit."""
+    from experiments.q5_speed_limit import speeds_figure
+    from formulation.dragon import Dragon
+    from solvers.tasks.speed_limit import speed_limit
+
+    fig = speeds_figure(speed_limit(limit, dragon=Dragon(n_benches=10)))
+    try:
+        assert layout_faults(fig) == []
+    finally:
+        figures.plt.close(fig)
