@@ -179,7 +179,11 @@ def layout_faults(fig) -> list[str]:
 
 @pytest.mark.parametrize(
     "fields",
-    [{}, {"head_speed": 100.0}, {"pitch": 5.0, "radius": 12.0}],
+    [
+        {},
+        pytest.param({"head_speed": 100.0}, marks=pytest.mark.slow),
+        pytest.param({"pitch": 5.0, "radius": 12.0}, marks=pytest.mark.slow),
+    ],
     ids=["small-dragon", "fast-head", "wide-path"],
 )
 def test_q4_figures_with_fixed_margins_keep_every_label_inside(fields):
@@ -200,7 +204,7 @@ def test_q4_figures_with_fixed_margins_keep_every_label_inside(fields):
             figures.plt.close(fig)
 
 
-@pytest.mark.parametrize("limit", [2.0, 100.0])
+@pytest.mark.parametrize("limit", [2.0, pytest.param(100.0, marks=pytest.mark.slow)])
 def test_q5_figure_with_fixed_margins_keeps_every_label_inside(limit):
     """q5's figure has fixed margins too (``experiments.q5_speed_limit.MARGINS``): the
     contest's limit and the largest the scenario allows (wider speed labels) must fit."""
