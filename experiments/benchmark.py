@@ -87,19 +87,35 @@ def _command(*args: str) -> Callable[..., None]:
 
     def run(root: Path = ROOT) -> None:
         with tempfile.TemporaryDirectory() as out:
-            command = [sys.executable, "-m", *args, out]
-            subprocess.run(command, check=True, capture_output=True, cwd=root)
+            _run_checked([sys.executable, "-m", *args, out], root)
 
     run.command = True
     return run
+
+
+class CaseFailedError(RuntimeError):
+    """A measured command failed: its exit status and the end of its output."""
+
+
+def _run_checked(command: list[str], root: Path) -> None:
+    """Run ``command`` in ``root``; if it fails, raise :class:`CaseFailedError` with its output."""
+    done = subprocess.run(command, capture_output=True, text=True, cwd=root)
+    if done.returncode != 0:
+        tail = (done.stdout + done.stderr).strip().splitlines()[-FAILURE_LINES:]
+        raise CaseFailedError(
+            f"{' '.join(command[1:])} exited with {done.returncode}:\n" + "\n".join(tail)
+        )
+
+
+FAILURE_LINES = 15
+"""Lines of a failed command's output that the benchmark prints and records."""
 
 
 def _pytest(*args: str) -> Callable[..., None]:
     """The test suite (or a tier of it) as a developer runs it, from the project's root."""
 
     def run(root: Path = ROOT) -> None:
-        command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args]
-        subprocess.run(command, check=True, capture_output=True, cwd=root)
+        _run_checked([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args], root)
 
     run.command = True
     return run
@@ -228,7 +244,12 @@ def _against(cases: list, revision: str, repeat: int) -> dict:
                 print(f"{name:60s} (runs in this process: not compared)")
                 continue
             runs = max(1, round(repeat * weight))
-            here, there = compare(run, other, runs)
+            try:
+                here, there = compare(run, other, runs)
+            except CaseFailedError as error:
+                results[name] = {"failed": str(error)}
+                print(f"{name:60s}   FAILED\n{error}")
+                continue
             ratio = statistics.median(here) / statistics.median(there)
             results[name] = {"here_s": here, "against_s": there, "ratio": ratio}
             print(
@@ -263,9 +284,14 @@ def main(argv: list[str] | None = None) -> int:
     for name, run, target, weight in CASES:
         if args.only not in name:
             continue
-        if weight >= 1:
-            run()  # warm-up: imports, caches (long cases are their own warm-up)
-        median, runs = median_seconds(run, max(1, round(args.repeat * weight)))
+        try:
+            if weight >= 1:
+                run()  # warm-up: imports, caches (long cases are their own warm-up)
+            median, runs = median_seconds(run, max(1, round(args.repeat * weight)))
+        except CaseFailedError as error:  # the other cases are still measured, and recorded
+            results[name] = {"failed": str(error), "target_s": target}
+            print(f"{name:60s}   FAILED\n{error}")
+            continue
         results[name] = {"median_s": median, "runs_s": runs, "target_s": target}
         shown = f"{target:.3f}" if target else "-"
         flag = "" if target is None or median <= target else "  OVER TARGET"

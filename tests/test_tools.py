@@ -30,6 +30,23 @@ def test_benchmark_takes_medians_and_every_case_has_a_known_target():
     assert benchmark.main(["--only", "no case has this name", "--repeat", "1"]) == 0
 
 
+def test_a_failed_case_is_recorded_with_its_output_and_the_others_still_run(
+    tmp_path, monkeypatch, capsys
+):
+    import json
+
+    failing = benchmark._command("experiments.no_such_module")
+    cases = [("fails", failing, 1.0, 0.2), ("runs", lambda: 0.25, 1.0, 1)]
+    monkeypatch.setattr(benchmark, "CASES", cases)
+    out = tmp_path / "bench.json"
+    assert benchmark.main(["--repeat", "1", "--json", str(out)]) == 0
+    results = json.loads(out.read_text())
+    assert "exited with 1" in results["fails"]["failed"]
+    assert "No module named experiments.no_such_module" in results["fails"]["failed"]
+    assert results["runs"]["median_s"] == 0.25
+    assert "FAILED" in capsys.readouterr().out
+
+
 def test_the_benchmark_compares_with_another_revision_in_turns(capsys):
     """``--against REV``: runs alternate between this checkout and a worktree of REV."""
     import subprocess
