@@ -97,6 +97,10 @@ class CaseFailedError(RuntimeError):
     """A measured command failed: its exit status and the end of its output."""
 
 
+FAILURE_LINES = 15
+"""Lines of a failed command's output that the benchmark prints and records."""
+
+
 def _run_checked(command: list[str], root: Path) -> None:
     """Run ``command`` in ``root``; if it fails, raise :class:`CaseFailedError` with its output."""
     done = subprocess.run(command, capture_output=True, text=True, cwd=root)
@@ -105,10 +109,6 @@ def _run_checked(command: list[str], root: Path) -> None:
         raise CaseFailedError(
             f"{' '.join(command[1:])} exited with {done.returncode}:\n" + "\n".join(tail)
         )
-
-
-FAILURE_LINES = 15
-"""Lines of a failed command's output that the benchmark prints and records."""
 
 
 def _pytest(*args: str) -> Callable[..., None]:

@@ -121,7 +121,7 @@ def finish(pool: Executor, jobs: Iterable[Future]) -> None:
     """Close ``pool``; ``jobs`` are those of its jobs that may not have ended yet.
 
     A worker that is let go finalizes its interpreter before it exits, and
-    ``shutdown(wait=True)`` waits for that: 0.15 to 0.2 s for q2's drawing
+    ``shutdown(wait=True)`` waits for that: 0.1 to 0.2 s for q2's drawing
     process, which has matplotlib loaded, at the end of a 2.5 s task. A
     worker whose jobs have all ended holds nothing that is not in their
     results already, so it is ended at once instead (:func:`abandon`). A pool

@@ -50,8 +50,14 @@ LENGTH_RATIOS = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0)
 """Ratios r1 / r2 at which the S-curve's length is tabulated."""
 LENGTH_TOL = 1e-9
 """Lengths (m) closer than this count as equal in the shortening verdict."""
-PATH_MARGINS = {"left": 0.04, "right": 0.985, "bottom": 0.035, "top": 0.925}
-PATH_MARGINS |= {"wspace": 0.12, "hspace": 0.115}
+PATH_MARGINS = {
+    "left": 0.04,
+    "right": 0.985,
+    "bottom": 0.035,
+    "top": 0.925,
+    "wspace": 0.12,
+    "hspace": 0.115,
+}
 """``q4_path.png``'s margins (fractions of its 13 x 8.8 in): ``tight_layout``'s on the contest,
 with room for wider tick labels. Finding them took 0.35 s of a 0.9 s drawing."""
 SPEEDS_MARGINS = {"left": 0.066, "right": 0.985, "bottom": 0.122, "top": 0.92, "wspace": 0.13}
