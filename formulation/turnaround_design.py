@@ -39,6 +39,7 @@ so that the arc's largest distance from the centre is at one of its ends.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -140,6 +141,8 @@ class DesignNLP:
     ratio_bounds: tuple[float, float]
     passage: tuple[float, float]
     functions: dict = field(default_factory=dict)
+    kinematic_rows: tuple[tuple[int, ...], ...] = ()
+    template_key: tuple = ()
 
     def bounds(self) -> tuple[np.ndarray, ...]:
         """(lbx, ubx, lbg, ubg)."""
@@ -182,6 +185,54 @@ class DesignNLP:
             )
         return np.clip(design, lbx, ubx)
 
+    def derivatives(self) -> dict[str, ca.Function]:
+        """Ipopt's ``jac_g`` (constraint Jacobian) and ``hess_lag`` (Lagrangian's Hessian).
+
+        Every peak's chain, rate and acceleration rows (nearly all of the NLP's
+        derivatives) are differentiated by :func:`_kinematics_derivatives`, once
+        per kind of block and process; only the other rows are differentiated
+        here. The exchange loop builds some 25 NLPs from the same few kinds of
+        block. With 8 benches, five peaks and a near pair, ``nlpsol`` took
+        0.58-0.76 s to derive them from the whole NLP; assembled, they and
+        ``nlpsol`` take 0.05-0.08 s once the kinds of block are built (0.9 s
+        for the first NLP).
+        """
+        x, p, g = self.nlp["x"], self.nlp["p"], self.nlp["g"]
+        n_x, n_g = x.numel(), g.numel()
+        kinematic = {row for rows in self.kinematic_rows for row in rows}
+        rest = [row for row in range(n_g) if row not in kinematic]
+        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_g)
+        lagrangian = lam_f * self.nlp["f"] + ca.dot(lam_g[rest], g[rest])
+        rest_functions = (
+            ca.Function("rest_jacobian", [x, p], [g, _placed(ca.jacobian(g[rest], x), rest, n_g)]),
+            ca.Function(
+                "rest_hessian", [x, p, lam_f, lam_g], [ca.triu(ca.hessian(lagrangian, x)[0])]
+            ),
+        )
+        xs, ps = ca.MX.sym("x", n_x), ca.MX.sym("p", p.numel())
+        lam_fs, lam_gs = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
+        values, jacobian = rest_functions[0](xs, ps)
+        hessian = rest_functions[1](xs, ps, lam_fs, lam_gs)
+        pitch, radius, dragon = self.template_key
+        peaks = self.blocks[: len(self.kinematic_rows)]  # the near pairs' blocks follow
+        for block, rows in zip(peaks, self.kinematic_rows, strict=True):
+            sub = prefix_dragon(dragon, block.n_handles - 1)
+            block_jacobian, block_hessian = _kinematics_derivatives(
+                pitch, radius, sub, block.smooth
+            )
+            # d, then the block's variables: increasing in x, so an upper triangle maps to one.
+            index = [0, 1, 2, *range(block.start, block.start + block.size())]
+            columns = _placement(n_x, index)
+            jacobian += ca.mtimes(
+                ca.mtimes(_placement(n_g, rows), block_jacobian(xs[index])), columns.T
+            )
+            local = block_hessian(xs[index], lam_gs[list(rows)])
+            hessian += ca.mtimes(ca.mtimes(columns, local), columns.T)
+        return {
+            "jac_g": ca.Function("design_jac_g", [xs, ps], [values, jacobian]),
+            "hess_lag": ca.Function("design_hess_lag", [xs, ps, lam_fs, lam_gs], [hessian]),
+        }
+
     def block_values(self, x: np.ndarray, index: int) -> dict:
         """The named values of block ``index`` (u, w, a, t or u, angle, offset)."""
         x = np.asarray(x, float).ravel()
@@ -205,6 +256,41 @@ def _kinematics(template: TurnaroundPath, dragon: Dragon, q: ca.SX):
     rate = ca.jtimes(g, u, w) + ca.jacobian(g, t)
     accel = ca.jtimes(g, u, a) + ca.jtimes(ca.jtimes(g, u, w), u, w)
     return u, w, a, t, g, rate, accel
+
+
+def _placement(size: int, index) -> ca.DM:
+    """The 0/1 matrix (size x len(index)) that puts entry k of a block at ``index[k]``."""
+    index = list(index)
+    return ca.DM(ca.Sparsity.triplet(size, len(index), index, list(range(len(index)))), 1.0)
+
+
+def _placed(jacobian: ca.SX, rows: list[int], n_rows: int) -> ca.SX:
+    """The rows of ``jacobian`` put at ``rows`` of an ``n_rows``-row matrix."""
+    return ca.mtimes(_placement(n_rows, rows), jacobian)
+
+
+@functools.lru_cache(maxsize=64)
+def _kinematics_derivatives(
+    pitch: float, radius: float, dragon: Dragon, smooth: bool
+) -> tuple[ca.Function, ca.Function]:
+    """``y -> d rows / dy`` and ``(y, lam) -> triu(d2 (lam . rows) / dy2)`` of one peak block.
+
+    y = [d; u; w; (a); t], and the rows are the block's chain, rate and
+    (``smooth``) acceleration rows, as :func:`turnaround_design_nlp` writes them
+    for the sub-dragon ``dragon``.
+    """
+    from formulation.turnaround import s_curve
+
+    d = ca.SX.sym("d", 3)
+    template = TurnaroundPath(s_curve(pitch, radius, 1.0))
+    u, w, a, t, g, rate, accel = _kinematics(template, dragon, design_path_constants(pitch, d))
+    rows = ca.vertcat(g, rate, accel) if smooth else ca.vertcat(g, rate)
+    y = ca.vertcat(d, u, w, a, t) if smooth else ca.vertcat(d, u, w, t)
+    lam = ca.SX.sym("lam", rows.numel())
+    return (
+        ca.Function("kinematics_jacobian", [y], [ca.jacobian(rows, y)]),
+        ca.Function("kinematics_hessian", [y, lam], [ca.triu(ca.hessian(ca.dot(lam, rows), y)[0])]),
+    )
 
 
 def turnaround_design_nlp(
@@ -241,6 +327,7 @@ def turnaround_design_nlp(
 
     template = TurnaroundPath(s_curve(pitch, radius, 1.0))
     xs, rows, names, equality, blocks = [d, z], [], [], [], []
+    kinematic_rows: list[tuple[int, ...]] = []
     start = 4
 
     def add(expr: ca.SX, name: str, is_equality: bool) -> None:
@@ -257,10 +344,13 @@ def turnaround_design_nlp(
         xs += [u, w] + ([a] if smooth else []) + [t]
         start += block.size()
         blocks.append(block)
+        first = len(names)
         add(g, f"peak {j} chain", True)
         add(rate, f"peak {j} rates", True)
         if smooth:
             add(accel, f"peak {j} accelerations", True)
+        kinematic_rows.append(tuple(range(first, len(names))))
+        if smooth:
             add(a[peak.handle], f"peak {j} stationary", True)
         else:
             i, joint = peak.crossing
@@ -314,4 +404,6 @@ def turnaround_design_nlp(
         ratio_bounds=tuple(ratio_bounds),
         passage=tuple(passage),
         functions=functions,
+        kinematic_rows=tuple(kinematic_rows),
+        template_key=(pitch, radius, dragon),
     )

@@ -373,6 +373,46 @@ def test_a_grid_point_better_than_the_loop_restarts_the_loop_there() -> None:
     assert check.peak_ratio <= 2.0 + 1e-9
 
 
+@pytest.mark.parametrize("objective", ["length", "peak"])
+def test_the_assembled_derivatives_are_casadis_of_the_whole_nlp(objective) -> None:
+    """Block by block (cached per kind of block) or derived by CasADi from the whole NLP:
+    the constraint Jacobian and the Lagrangian's Hessian have the same sparsity and, at
+    random points, the same values to rounding.
+
+    Smooth peaks, a peak at each joint and two near pairs, on 6 benches.
+    """
+    from formulation.turnaround_design import NearMoment, PeakMoment, turnaround_design_nlp
+
+    peaks = (
+        PeakMoment(1, (1, "entry")),
+        PeakMoment(2),
+        PeakMoment(3, (2, "tangent point")),
+        PeakMoment(4),
+        PeakMoment(5, (5, "exit")),
+    )
+    nears = (NearMoment((0, 4)), NearMoment((1, 5)))
+    dragon = prefix_dragon(CONTEST_DRAGON, 6)
+    model = turnaround_design_nlp(PITCH, RADIUS, dragon, peaks, nears, objective)
+    assert len(model.kinematic_rows) == len(peaks)
+    assembled = model.derivatives()
+    whole = ca.nlpsol("whole", "ipopt", model.nlp, {"print_time": False})
+    rng = np.random.default_rng(11)
+    for name, derived in (("jac_g", "nlp_jac_g"), ("hess_lag", "nlp_hess_l")):
+        mine, casadis = assembled[name], whole.get_function(derived)
+        for k in range(mine.n_out()):
+            assert mine.sparsity_out(k) == casadis.sparsity_out(k), (name, k)
+        for _ in range(3):
+            x = rng.normal(size=model.n_x)
+            x[:3] = rng.uniform(10.0, THETA_MAX, 2).tolist() + [rng.uniform(0.5, 2.0)]
+            args = [x, rng.uniform(0, 20, model.nlp["p"].numel())]
+            if name == "hess_lag":
+                args += [rng.uniform(0.5, 2.0), rng.normal(size=len(model.row_names))]
+            for want, got in zip(casadis.call(args), mine.call(args), strict=True):
+                want, got = np.asarray(ca.densify(want)), np.asarray(ca.densify(got))
+                assert np.abs(want).max() > 1.0, name
+                assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max(), name
+
+
 def test_a_design_ending_a_rounding_step_beyond_its_bound_is_put_back_on_it() -> None:
     """Ipopt ended one exit angle 3e-11 rad above theta_max (the 8-bench shortest design):
     the design read from the decision vector keeps the bounds, a point inside is read

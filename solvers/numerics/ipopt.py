@@ -163,12 +163,23 @@ class IpoptProblem:
         Ipopt settings.
     name
         Name used in error messages ("trajectory", "termination", ...).
+    derivatives
+        Ipopt's derivative Functions by CasADi's option names (``"jac_g"``:
+        ``(x, p) -> (g, dg/dx)``; ``"hess_lag"``: ``(x, p, lam_f, lam_g) -> upper
+        triangle``), where the model assembles them faster than CasADi derives
+        them from ``nlp``. Default: CasADi's.
     """
 
-    def __init__(self, nlp: dict, settings: IpoptSettings, name: str) -> None:
+    def __init__(
+        self,
+        nlp: dict,
+        settings: IpoptSettings,
+        name: str,
+        derivatives: dict[str, ca.Function] | None = None,
+    ) -> None:
         self.name = name
         self.settings = settings
-        self.solver = ca.nlpsol(name, "ipopt", nlp, settings.options())
+        self.solver = ca.nlpsol(name, "ipopt", nlp, settings.options() | (derivatives or {}))
         self._g = ca.Function(f"{name}_g", [nlp["x"], nlp["p"]], [nlp["g"]])
 
     def solve(

@@ -568,7 +568,7 @@ def _design_solver(pitch, radius, dragon, peaks, pairs, objective, ratio_bounds)
     """
     model = turnaround_design_nlp(pitch, radius, dragon, peaks, pairs, objective, ratio_bounds)
     settings = IpoptSettings(max_iter=150, tol=1e-12, extra=NO_BOUND_RELAXATION)
-    return model, IpoptProblem(model.nlp, settings, "design")
+    return model, IpoptProblem(model.nlp, settings, "design", model.derivatives())
 
 
 def _worse(problem: str, top: float, base_top: float, limit_ratio: float) -> bool:
