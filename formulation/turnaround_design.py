@@ -113,12 +113,17 @@ class _Block:
     n_handles: int
     kind: str  # "peak" or "near"
     smooth: bool = False
+    first_row: int = 0  # a peak's: its chain's first row, then its rates and accelerations
 
     def size(self) -> int:
         n = self.n_handles
         if self.kind == "near":
             return n + 2
         return (3 * n if self.smooth else 2 * n) + 1
+
+    def kinematic_rows(self) -> list[int]:
+        """A peak's chain, rate and (smooth) acceleration rows: n_handles rows each."""
+        return list(range(self.first_row, self.first_row + (self.size() - 1)))
 
 
 @dataclass(frozen=True)
@@ -128,6 +133,8 @@ class DesignNLP:
     ``x = [d (3); z; one block per peak: u, w, (a), t; one block per near pair:
     u, angle, offset]``, ``p = [rho_bar; the near pairs' moments]``. The rows are
     listed in ``row_names`` (equalities have lbg = ubg = 0, inequalities ubg = 0).
+    ``pitch``, ``radius`` and ``dragon`` are those it was built for, which
+    :meth:`derivatives` needs to find its blocks' cached derivatives.
     """
 
     nlp: dict
@@ -141,8 +148,9 @@ class DesignNLP:
     ratio_bounds: tuple[float, float]
     passage: tuple[float, float]
     functions: dict = field(default_factory=dict)
-    kinematic_rows: tuple[tuple[int, ...], ...] = ()
-    template_key: tuple = ()
+    pitch: float = 0.0
+    radius: float = 0.0
+    dragon: Dragon | None = None
 
     def bounds(self) -> tuple[np.ndarray, ...]:
         """(lbx, ubx, lbg, ubg)."""
@@ -199,34 +207,32 @@ class DesignNLP:
         """
         x, p, g = self.nlp["x"], self.nlp["p"], self.nlp["g"]
         n_x, n_g = x.numel(), g.numel()
-        kinematic = {row for rows in self.kinematic_rows for row in rows}
+        peaks = [block for block in self.blocks if block.kind == "peak"]
+        kinematic = {row for block in peaks for row in block.kinematic_rows()}
         rest = [row for row in range(n_g) if row not in kinematic]
         lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_g)
         lagrangian = lam_f * self.nlp["f"] + ca.dot(lam_g[rest], g[rest])
-        rest_functions = (
-            ca.Function("rest_jacobian", [x, p], [g, _placed(ca.jacobian(g[rest], x), rest, n_g)]),
-            ca.Function(
-                "rest_hessian", [x, p, lam_f, lam_g], [ca.triu(ca.hessian(lagrangian, x)[0])]
-            ),
-        )
+        rest_jacobian = ca.mtimes(_placement(n_g, rest), ca.jacobian(g[rest], x))
+        rest_jacobian = ca.Function("rest_jacobian", [x, p], [g, rest_jacobian])
+        rest_hessian = ca.triu(ca.hessian(lagrangian, x)[0])
+        rest_hessian = ca.Function("rest_hessian", [x, p, lam_f, lam_g], [rest_hessian])
         xs, ps = ca.MX.sym("x", n_x), ca.MX.sym("p", p.numel())
         lam_fs, lam_gs = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
-        values, jacobian = rest_functions[0](xs, ps)
-        hessian = rest_functions[1](xs, ps, lam_fs, lam_gs)
-        pitch, radius, dragon = self.template_key
-        peaks = self.blocks[: len(self.kinematic_rows)]  # the near pairs' blocks follow
-        for block, rows in zip(peaks, self.kinematic_rows, strict=True):
-            sub = prefix_dragon(dragon, block.n_handles - 1)
+        values, jacobian = rest_jacobian(xs, ps)
+        hessian = rest_hessian(xs, ps, lam_fs, lam_gs)
+        for block in peaks:
+            sub = prefix_dragon(self.dragon, block.n_handles - 1)
             block_jacobian, block_hessian = _kinematics_derivatives(
-                pitch, radius, sub, block.smooth
+                self.pitch, self.radius, sub, block.smooth
             )
+            rows = block.kinematic_rows()
             # d, then the block's variables: increasing in x, so an upper triangle maps to one.
             index = [0, 1, 2, *range(block.start, block.start + block.size())]
             columns = _placement(n_x, index)
             jacobian += ca.mtimes(
                 ca.mtimes(_placement(n_g, rows), block_jacobian(xs[index])), columns.T
             )
-            local = block_hessian(xs[index], lam_gs[list(rows)])
+            local = block_hessian(xs[index], lam_gs[rows])
             hessian += ca.mtimes(ca.mtimes(columns, local), columns.T)
         return {
             "jac_g": ca.Function("design_jac_g", [xs, ps], [values, jacobian]),
@@ -262,11 +268,6 @@ def _placement(size: int, index) -> ca.DM:
     """The 0/1 matrix (size x len(index)) that puts entry k of a block at ``index[k]``."""
     index = list(index)
     return ca.DM(ca.Sparsity.triplet(size, len(index), index, list(range(len(index)))), 1.0)
-
-
-def _placed(jacobian: ca.SX, rows: list[int], n_rows: int) -> ca.SX:
-    """The rows of ``jacobian`` put at ``rows`` of an ``n_rows``-row matrix."""
-    return ca.mtimes(_placement(n_rows, rows), jacobian)
 
 
 @functools.lru_cache(maxsize=64)
@@ -327,7 +328,6 @@ def turnaround_design_nlp(
 
     template = TurnaroundPath(s_curve(pitch, radius, 1.0))
     xs, rows, names, equality, blocks = [d, z], [], [], [], []
-    kinematic_rows: list[tuple[int, ...]] = []
     start = 4
 
     def add(expr: ca.SX, name: str, is_equality: bool) -> None:
@@ -340,17 +340,14 @@ def turnaround_design_nlp(
         sub = prefix_dragon(dragon, max(n_benches, 2))
         u, w, a, t, g, rate, accel = _kinematics(template, sub, q)
         smooth = peak.crossing is None
-        block = _Block(start, sub.n_handles, "peak", smooth)
+        block = _Block(start, sub.n_handles, "peak", smooth, first_row=len(names))
         xs += [u, w] + ([a] if smooth else []) + [t]
         start += block.size()
         blocks.append(block)
-        first = len(names)
         add(g, f"peak {j} chain", True)
         add(rate, f"peak {j} rates", True)
         if smooth:
             add(accel, f"peak {j} accelerations", True)
-        kinematic_rows.append(tuple(range(first, len(names))))
-        if smooth:
             add(a[peak.handle], f"peak {j} stationary", True)
         else:
             i, joint = peak.crossing
@@ -404,6 +401,7 @@ def turnaround_design_nlp(
         ratio_bounds=tuple(ratio_bounds),
         passage=tuple(passage),
         functions=functions,
-        kinematic_rows=tuple(kinematic_rows),
-        template_key=(pitch, radius, dragon),
+        pitch=pitch,
+        radius=radius,
+        dragon=dragon,
     )

@@ -393,7 +393,11 @@ def test_the_assembled_derivatives_are_casadis_of_the_whole_nlp(objective) -> No
     nears = (NearMoment((0, 4)), NearMoment((1, 5)))
     dragon = prefix_dragon(CONTEST_DRAGON, 6)
     model = turnaround_design_nlp(PITCH, RADIUS, dragon, peaks, nears, objective)
-    assert len(model.kinematic_rows) == len(peaks)
+    for j, block in enumerate(model.blocks[: len(peaks)]):  # a peak's rows, by their names
+        kinds = ("chain", "rates", "accelerations") if block.smooth else ("chain", "rates")
+        wanted = {f"peak {j} {kind}" for kind in kinds}
+        rows = [row for row, name in enumerate(model.row_names) if name in wanted]
+        assert block.kinematic_rows() == rows, (j, block.kinematic_rows(), rows)
     assembled = model.derivatives()
     whole = ca.nlpsol("whole", "ipopt", model.nlp, {"print_time": False})
     rng = np.random.default_rng(11)
