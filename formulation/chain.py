@@ -52,7 +52,13 @@ class SliceLayout:
 
 
 def chain_residual(
-    path: Path, dragon: Dragon, u: ca.SX, t: ca.SX, q: ca.SX, layout: SliceLayout
+    path: Path,
+    dragon: Dragon,
+    u: ca.SX,
+    t: ca.SX,
+    q: ca.SX,
+    layout: SliceLayout,
+    points: tuple[ca.SX, ca.SX] | None = None,
 ) -> ca.SX:
     """Residuals (n_handles,) of the head equation and every link equation.
 
@@ -70,9 +76,14 @@ def chain_residual(
         Slice parameters, laid out as ``layout`` says.
     layout
         The layout of ``q``.
+    points
+        ``path.point(u, shape)``, if the caller has built it already: an NLP
+        whose other rows use the same points then holds one copy of their
+        expressions, not two (SX does not merge equal expressions by itself),
+        and CasADi derives half as much.
     """
     shape, speed, start = layout.split(q)
-    x, y = path.point(u, shape)
+    x, y = path.point(u, shape) if points is None else points
     head = path.arc_length(u[0], shape) - path.arc_length(start, shape) + speed * t
     d = ca.DM(dragon.link_lengths)
     dx = x[:-1] - x[1:]

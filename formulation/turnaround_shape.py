@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 from formulation.benches import pair_separations
-from formulation.chain import chain_function
+from formulation.chain import SliceLayout, chain_residual
 from formulation.dragon import Dragon
 from formulation.termination import SEPARATION_ROWS
 from formulation.turnaround import TurnaroundPath
@@ -94,7 +94,6 @@ def shortest_turnaround_nlp(
     margin: float,
 ) -> ShortestTurnaroundNLP:
     """Build the NLP; ``template`` supplies the path's expressions (its numbers are unused)."""
-    chain, _ = chain_function(template, dragon)
     n = dragon.n_handles
     theta = ca.SX.sym("theta_E")
     u = ca.SX.sym("u", n)
@@ -102,7 +101,9 @@ def shortest_turnaround_nlp(
     t, speed = ca.SX.sym("t"), ca.SX.sym("v")
     shape = shape_parameters(pitch, theta, ratio)
     x, y = template.point(u, shape)
-    rows = [chain(u, t, ca.vertcat(shape, speed, 0.0))]
+    layout = SliceLayout(n_path_params=len(template.params))
+    q = ca.vertcat(shape, speed, 0.0)
+    rows = [chain_residual(template, dragon, u, t, q, layout, points=(x, y))]
     rows += pair_separations(x, y, pairs, angles, offsets, dragon)
     half_link = float(dragon.link_lengths.max()) / 2 + margin
     rows += [half_link - shape[4], half_link - shape[9]]
