@@ -13,7 +13,6 @@ import importlib
 import math
 import sys
 from collections.abc import Callable, Sequence
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -112,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
             "independent method, and writes its files into --out."
         ),
     )
-    parser.add_argument("--version", action="version", version=f"bench-dragon {_version()}")
+    parser.add_argument("--version", action=_VersionAction)
     commands = parser.add_subparsers(dest="task", required=True, metavar="TASK")
     for task in (*TASKS, ALL, DESIGN):
         sub = commands.add_parser(task.name, help=task.help, description=task.description)
@@ -213,7 +212,25 @@ def _run_study(args: argparse.Namespace) -> None:
         )
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the installed package's version, looked up only when it is asked for.
+
+    ``importlib.metadata`` and the lookup take about 45 ms, paid by every run
+    if the version were put into the parser as it is built (argparse's own
+    ``version`` action takes the string).
+    """
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs) -> None:
+        super().__init__(option_strings, dest, nargs=0, help="show the version and exit")
+
+    def __call__(self, parser: argparse.ArgumentParser, *args) -> None:
+        print(f"bench-dragon {_version()}")  # on stdout, as argparse's own action prints it
+        parser.exit()
+
+
 def _version() -> str:
+    from importlib import metadata
+
     try:
         return metadata.version("bench-dragon")
     except metadata.PackageNotFoundError:  # run from a checkout that was never installed
