@@ -531,6 +531,34 @@ def test_shape_nlp_finds_the_closed_form_shortest_entry():
     assert found.n_pairs > 0 and found.separation_multipliers_max <= 1e-6  # not binding
 
 
+def test_the_converged_chain_is_the_solved_and_the_independent_chain(contest, reference_motion):
+    """The shape NLP's start (the secant chain alone, no NLP) is the dragon the motion NLP
+    solves and checks, and the independent chain's, at whole seconds and at 30.16 s."""
+    from solvers.tasks.turnaround import converged_chain
+
+    geometry = s_curve(PITCH, RADIUS, RATIO)
+    _, u_ref, x_ref, y_ref, _ = reference_motion
+    for k in (0, 95, 100, 113, 130, 200):  # -100 s (on the in-spiral) .. 100 s
+        u, x, y = converged_chain(geometry, TIMES[k], DRAGON)
+        assert np.max(np.abs(u - contest.u[:, k])) <= POSITION_TOL
+        assert np.max(np.hypot(x - contest.x[:, k], y - contest.y[:, k])) <= POSITION_TOL
+        assert np.max(np.hypot(x - x_ref[:, k], y - y_ref[:, k])) <= POSITION_TOL
+    curve = reference_curve(geometry)
+    u, x, y = converged_chain(geometry, 30.16, DRAGON)
+    x_30, y_30 = ref.points(curve, ref.chain(curve, LINKS, np.array([30.16]), 1.0))
+    assert np.max(np.hypot(x - x_30[:, 0], y - y_30[:, 0])) <= POSITION_TOL
+
+
+def test_the_shape_nlps_moment_must_be_one_the_model_covers():
+    from solvers.tasks.shortest_turnaround import shortest_turnaround
+
+    for moment in (math.nan, 400.0, -2000.0):
+        with pytest.raises(
+            ValueError, match=r"moment must be a finite number in \[-1630.84, 369.16\] s"
+        ):
+            shortest_turnaround(moment=moment)
+
+
 @pytest.mark.parametrize(("pitch", "n_benches"), [(1.7, 223), (2.5, 40)])
 def test_the_earliest_supported_moment_is_solved_and_checked(pitch, n_benches):
     """At the window's early end both solvers agree: the limit is what both were tested to."""

@@ -20,9 +20,10 @@ import numpy as np
 from formulation.dragon import CONTEST_DRAGON, Dragon
 from formulation.turnaround import TurnaroundPath, s_curve
 from formulation.turnaround_shape import shortest_turnaround_nlp
+from formulation.validation import require_number
 from solvers.numerics.ipopt import IpoptProblem, IpoptSettings
 from solvers.tasks.termination import separating_margins
-from solvers.tasks.turnaround import FIT_MARGIN, shortest_entry, turnaround_trajectory
+from solvers.tasks.turnaround import FIT_MARGIN, converged_chain, shortest_entry, supported_times
 
 NEAR_GAP = 0.5
 """Pairs closer than this (m) at the chosen moment get a separating line in the NLP."""
@@ -78,9 +79,11 @@ def shortest_turnaround(
         If the NLP's entry angle differs from the closed form's.
     """
     contest = s_curve(pitch, radius, ratio)
-    start = turnaround_trajectory(np.array([moment]), pitch, radius, ratio, 1.0, dragon)
+    earliest, latest = supported_times(1.0, dragon)
+    moment = require_number("moment", moment, earliest, latest, "s", low_open=False)
+    start_u, start_x, start_y = converged_chain(contest, moment, dragon)
     i, j = np.triu_indices(dragon.n_benches, k=2)
-    margin, (angles, offsets) = separating_margins(start.x[:, 0], start.y[:, 0], dragon, i, j)
+    margin, (angles, offsets) = separating_margins(start_x, start_y, dragon, i, j)
     near = np.flatnonzero(margin < NEAR_GAP)
     pairs = tuple(zip(i[near].tolist(), j[near].tolist(), strict=True))
     model = shortest_turnaround_nlp(
@@ -88,7 +91,7 @@ def shortest_turnaround(
     )
     problem = IpoptProblem(model.nlp, SHAPE_SETTINGS, "shortest_turnaround")
     lbx, ubx, lbg, ubg = model.bounds(contest.entry_theta)
-    x0 = model.pack(contest.entry_theta, start.u[:, 0], angles[near], offsets[near])
+    x0 = model.pack(contest.entry_theta, start_u, angles[near], offsets[near])
     solution = problem.solve(x0, np.array([moment, 1.0]), lbg, ubg, lbx, ubx)
     theta, _ = model.unpack(solution.x)
     closed = shortest_entry(pitch, radius, ratio, dragon)

@@ -32,9 +32,10 @@ from formulation.turnaround import (
     s_curve,
     s_curve_length,
 )
-from formulation.validation import require_positive
+from formulation.validation import require_number, require_positive
 from solvers.independent import turnaround_reference as reference
 from solvers.independent.bisection import bisect_root
+from solvers.numerics.initial_guess import head_parameters
 from solvers.numerics.path_eval import PathEvaluator
 from solvers.numerics.trajectory import Trajectory, TrajectorySolver, threads_for
 from solvers.numerics.verification import Agreement, compare
@@ -172,6 +173,16 @@ def turnaround_trajectory(
     if times.size == 0 or not np.all(np.isfinite(times)):
         raise ValueError("times must be a non-empty array of finite numbers (s)")
     geometry = s_curve(pitch, radius, ratio, entry_theta, exit_theta)
+    _check_motion(geometry, dragon, times, head_speed)
+    return _solver(dragon, times.size).solve(times, head_speed, 0.0, geometry.path_params())
+
+
+def _check_motion(
+    geometry: TurnaroundGeometry, dragon: Dragon, times: np.ndarray, head_speed: float
+) -> None:
+    """The model covers ``times``: the entry within the spiral inversion's range, the dragon
+    fitting the in-spiral, and every handle on the path (ValueError naming what is wrong)."""
+    radius = geometry.radius
     if min(geometry.entry_theta, geometry.exit_theta) < MIN_ENTRY_THETA:
         raise ValueError(
             f"the entry's polar angle must be >= {MIN_ENTRY_THETA} rad (the range of the "
@@ -191,7 +202,6 @@ def turnaround_trajectory(
             f"tail is more than {SPIRAL_ARC_LIMIT:g} m out along the in-spiral; "
             f"got {times.min()} s"
         )
-    return _solver(dragon, times.size).solve(times, head_speed, 0.0, geometry.path_params())
 
 
 def secant_chain_guess_function(path: Path, dragon: Dragon) -> ca.Function:
@@ -258,11 +268,49 @@ class TurnaroundSolver(TrajectorySolver):
     """
 
     def __init__(self, dragon: Dragon, n_times: int) -> None:
-        path = TurnaroundPath(s_curve(1.7, 4.5, 2.0))  # shape constants come with each solve
-        super().__init__(path, dragon, n_times, threads=threads_for(n_times))
+        super().__init__(_TEMPLATE, dragon, n_times, threads=threads_for(n_times))
 
     def guess_function(self, path: Path, dragon: Dragon) -> ca.Function:
-        return secant_chain_guess_function(path, dragon)
+        return _secant_guess(dragon)
+
+
+_TEMPLATE = TurnaroundPath(s_curve(1.7, 4.5, 2.0))
+"""The turnaround path's expressions; the shape constants come with each solve."""
+
+
+@functools.lru_cache(maxsize=8)
+def _secant_guess(dragon: Dragon) -> ca.Function:
+    """:func:`secant_chain_guess_function` on the turnaround path, built once per dragon and
+    process (0.08 s): every solver of the dragon, whatever its number of slices, shares it."""
+    return secant_chain_guess_function(_TEMPLATE, dragon)
+
+
+def converged_chain(
+    geometry: TurnaroundGeometry, time: float, dragon: Dragon = CONTEST_DRAGON
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every handle's parameter u and position (x, y) at ``time`` (s at 1 m/s), by the guess alone.
+
+    The secant chain (:func:`secant_chain_guess_function`) steps from the head to
+    the nearest root of each link to rounding level, with no NLP and none of
+    :meth:`TurnaroundSolver.solve`'s checks: a start for an NLP that holds the
+    chain equations itself (the shape NLP of
+    :func:`solvers.tasks.shortest_turnaround.shortest_turnaround`), which need
+    not build a solver of one slice (0.25 s) for it.
+
+    Raises
+    ------
+    ValueError
+        As :func:`turnaround_trajectory` does, for a time or geometry the model does not cover.
+    """
+    time = require_number("time", time, unit="s")
+    _check_motion(geometry, dragon, np.array([time]), 1.0)
+    q = geometry.path_params()
+    evaluator = PathEvaluator(_TEMPLATE, q)
+    target = evaluator.arc_length(np.array([0.0])) - time
+    head = head_parameters(evaluator, target, 0.0)
+    u = np.asarray(_secant_guess(dragon)(head[0], q), float).ravel()
+    x, y = evaluator.points(u)
+    return u, x, y
 
 
 def geometry_trajectory(
