@@ -220,10 +220,16 @@ class _VersionAction(argparse.Action):
     ``version`` action takes the string).
     """
 
-    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs) -> None:
-        super().__init__(option_strings, dest, nargs=0, help="show the version and exit")
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: object) -> None:
+        super().__init__(
+            option_strings,
+            dest,
+            default=argparse.SUPPRESS,  # as argparse's own: no ``version`` in the namespace
+            nargs=0,
+            help="show the version and exit",
+        )
 
-    def __call__(self, parser: argparse.ArgumentParser, *args) -> None:
+    def __call__(self, parser: argparse.ArgumentParser, *args: object) -> None:
         print(f"bench-dragon {_version()}")  # on stdout, as argparse's own action prints it
         parser.exit()
 

@@ -541,6 +541,7 @@ def test_the_converged_chain_is_the_solved_and_the_independent_chain(contest, re
     for k in (0, 95, 100, 113, 130, 200):  # -100 s (on the in-spiral) .. 100 s
         u, x, y = converged_chain(geometry, TIMES[k], DRAGON)
         assert np.max(np.abs(u - contest.u[:, k])) <= POSITION_TOL
+        assert np.max(np.abs(u - u_ref[:, k])) <= POSITION_TOL
         assert np.max(np.hypot(x - contest.x[:, k], y - contest.y[:, k])) <= POSITION_TOL
         assert np.max(np.hypot(x - x_ref[:, k], y - y_ref[:, k])) <= POSITION_TOL
     curve = reference_curve(geometry)
@@ -551,11 +552,14 @@ def test_the_converged_chain_is_the_solved_and_the_independent_chain(contest, re
 
 def test_the_shape_nlps_moment_must_be_one_the_model_covers():
     from solvers.tasks.shortest_turnaround import shortest_turnaround
+    from solvers.tasks.turnaround import converged_chain
 
+    covered = r"must be a finite number in \[-1630.84, 369.16\] s"
+    for time in (math.nan, 370.0):
+        with pytest.raises(ValueError, match="time " + covered):
+            converged_chain(s_curve(PITCH, RADIUS, RATIO), time, DRAGON)
     for moment in (math.nan, 400.0, -2000.0):
-        with pytest.raises(
-            ValueError, match=r"moment must be a finite number in \[-1630.84, 369.16\] s"
-        ):
+        with pytest.raises(ValueError, match="moment " + covered):
             shortest_turnaround(moment=moment)
 
 

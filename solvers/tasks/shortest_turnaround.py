@@ -69,12 +69,16 @@ def shortest_turnaround(
         The turnaround (m, m, r1 / r2).
     moment
         Time (s at 1 m/s) of the dragon configuration kept non-overlapping in
-        the NLP; the default is the contest curve's nearest miss.
+        the NLP; the default is the contest curve's nearest miss. It must be
+        one the model covers (:func:`solvers.tasks.turnaround.supported_times`
+        at 1 m/s: -1630.84 to 369.16 s for the contest's dragon).
     dragon
         The dragon.
 
     Raises
     ------
+    ValueError
+        For a ``moment`` outside the supported times, or a bad turnaround or dragon.
     ShortestTurnaroundError
         If the NLP's entry angle differs from the closed form's.
     """

@@ -181,7 +181,8 @@ def _check_motion(
     geometry: TurnaroundGeometry, dragon: Dragon, times: np.ndarray, head_speed: float
 ) -> None:
     """The model covers ``times``: the entry within the spiral inversion's range, the dragon
-    fitting the in-spiral, and every handle on the path (ValueError naming what is wrong)."""
+    fitting the path (:func:`check_dragon_fits`: the pitch and both arcs), and every handle
+    on the path (ValueError naming what is wrong)."""
     radius = geometry.radius
     if min(geometry.entry_theta, geometry.exit_theta) < MIN_ENTRY_THETA:
         raise ValueError(
@@ -271,7 +272,9 @@ class TurnaroundSolver(TrajectorySolver):
         super().__init__(_TEMPLATE, dragon, n_times, threads=threads_for(n_times))
 
     def guess_function(self, path: Path, dragon: Dragon) -> ca.Function:
-        return _secant_guess(dragon)
+        if path is _TEMPLATE:  # this class's own path: the guess is shared
+            return _secant_guess(dragon)
+        return secant_chain_guess_function(path, dragon)
 
 
 _TEMPLATE = TurnaroundPath(s_curve(1.7, 4.5, 2.0))
@@ -302,7 +305,7 @@ def converged_chain(
     ValueError
         As :func:`turnaround_trajectory` does, for a time or geometry the model does not cover.
     """
-    time = require_number("time", time, unit="s")
+    time = require_number("time", time, *supported_times(1.0, dragon), "s", low_open=False)
     _check_motion(geometry, dragon, np.array([time]), 1.0)
     q = geometry.path_params()
     evaluator = PathEvaluator(_TEMPLATE, q)
