@@ -173,24 +173,7 @@ def turnaround_trajectory(
     if times.size == 0 or not np.all(np.isfinite(times)):
         raise ValueError("times must be a non-empty array of finite numbers (s)")
     geometry = s_curve(pitch, radius, ratio, entry_theta, exit_theta)
-    _check_motion(geometry, dragon, times, head_speed)
-    return _solver(dragon, times.size).solve(times, head_speed, 0.0, geometry.path_params())
-
-
-def _check_motion(
-    geometry: TurnaroundGeometry, dragon: Dragon, times: np.ndarray, head_speed: float
-) -> None:
-    """The model covers ``times``: the entry within the spiral inversion's range, the dragon
-    fitting the path (:func:`check_dragon_fits`: the pitch and both arcs), and every handle
-    on the path (ValueError naming what is wrong)."""
-    radius = geometry.radius
-    if min(geometry.entry_theta, geometry.exit_theta) < MIN_ENTRY_THETA:
-        raise ValueError(
-            f"the entry's polar angle must be >= {MIN_ENTRY_THETA} rad (the range of the "
-            f"spiral inversion), i.e. pitch <= {2 * math.pi * radius / MIN_ENTRY_THETA:.6f} m "
-            f"for radius {radius} m; got {geometry.entry_theta:.6f} rad"
-        )
-    check_dragon_fits(geometry, dragon)
+    _check_geometry(geometry, dragon)
     earliest, latest = supported_times(head_speed, dragon)
     if times.max() > latest:
         raise ValueError(
@@ -203,6 +186,20 @@ def _check_motion(
             f"tail is more than {SPIRAL_ARC_LIMIT:g} m out along the in-spiral; "
             f"got {times.min()} s"
         )
+    return _solver(dragon, times.size).solve(times, head_speed, 0.0, geometry.path_params())
+
+
+def _check_geometry(geometry: TurnaroundGeometry, dragon: Dragon) -> None:
+    """The model covers ``geometry``: the entry within the spiral inversion's range, and the
+    dragon fitting the path (:func:`check_dragon_fits`: the pitch and both arcs)."""
+    radius = geometry.radius
+    if min(geometry.entry_theta, geometry.exit_theta) < MIN_ENTRY_THETA:
+        raise ValueError(
+            f"the entry's polar angle must be >= {MIN_ENTRY_THETA} rad (the range of the "
+            f"spiral inversion), i.e. pitch <= {2 * math.pi * radius / MIN_ENTRY_THETA:.6f} m "
+            f"for radius {radius} m; got {geometry.entry_theta:.6f} rad"
+        )
+    check_dragon_fits(geometry, dragon)
 
 
 def secant_chain_guess_function(path: Path, dragon: Dragon) -> ca.Function:
@@ -303,10 +300,11 @@ def converged_chain(
     Raises
     ------
     ValueError
-        As :func:`turnaround_trajectory` does, for a time or geometry the model does not cover.
+        For a ``time`` outside :func:`supported_times` at 1 m/s, or a geometry the model does
+        not cover (as :func:`turnaround_trajectory`).
     """
     time = require_number("time", time, *supported_times(1.0, dragon), "s", low_open=False)
-    _check_motion(geometry, dragon, np.array([time]), 1.0)
+    _check_geometry(geometry, dragon)
     q = geometry.path_params()
     evaluator = PathEvaluator(_TEMPLATE, q)
     target = evaluator.arc_length(np.array([0.0])) - time
