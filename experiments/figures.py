@@ -16,6 +16,17 @@ from experiments.atomic import atomic_write_bytes  # noqa: E402
 DPI = 120
 """The resolution of every PNG figure (dots per inch)."""
 
+GAP_HISTORY_MARGINS = {"left": 0.088, "right": 0.97, "bottom": 0.14, "top": 0.91, "wspace": 0.2}
+"""Margins of :func:`gap_history_figure` with its zoom (fractions of 12 x 4.2 in):
+``tight_layout``'s for gaps of tens of metres (five-digit millimetre labels) over hours.
+Finding them took 0.07 s of the figure's 0.25 s, on Task 2's critical path (the drawing
+process's tail)."""
+GAP_HISTORY_MARGINS_ONE = {"left": 0.16, "right": 0.97, "bottom": 0.14, "top": 0.91}
+"""The same without the zoom (6.5 x 4.2 in)."""
+PAIR_GAPS_MARGINS = {"left": 0.085, "right": 0.985, "bottom": 0.14, "top": 0.91}
+"""Margins of :func:`pair_gaps_figure` (9 x 4.2 in; its gaps are drawn from -40 to 60 mm):
+``tight_layout``'s on Task 2's contest, with room. Finding them took 0.045 s of 0.175 s."""
+
 
 def save_figure(fig: plt.Figure, path: Path, dpi: int = DPI) -> Path:
     """Save ``fig`` as PNG atomically (its :func:`png_bytes`) and close it."""
@@ -162,6 +173,7 @@ def gap_history_figure(
     where the gap is negative (overlap) and may come back up.
     """
     fig, axes = plt.subplots(1, 2 if window else 1, figsize=(12 if window else 6.5, 4.2))
+    fig.subplots_adjust(**(GAP_HISTORY_MARGINS if window else GAP_HISTORY_MARGINS_ONE))
     axes = np.atleast_1d(axes)
     for ax, limits in zip(axes, [None, window], strict=False):
         inside = slice(None) if limits is None else (times >= limits[0]) & (times <= limits[1])
@@ -177,18 +189,34 @@ def gap_history_figure(
             )
             ax.legend(loc="upper right", fontsize=8)
         ax.axhline(0.0, color="black", lw=0.6)
-        for t, label in marks:
-            ax.axvline(t, color="tab:red", lw=0.8, ls="--")
-            ax.annotate(label, (t, 0), textcoords="offset points", xytext=(4, 8), fontsize=8)
         ax.set_xlabel("t (s)")
         ax.set_ylabel("smallest gap (mm)")
         if limits is not None:
             ax.set_xlim(*limits)
             ax.set_ylim(-60, 60)
             ax.set_title("zoom on the last turns")
+        for t, label in marks:
+            ax.axvline(t, color="tab:red", lw=0.8, ls="--")
+            _mark_label(ax, t, label)
     axes[0].set_title(title, fontsize=10)
-    fig.tight_layout()
     return fig
+
+
+def _mark_label(ax: plt.Axes, t: float, label: str, fontsize: float = 8) -> None:
+    """``label`` beside the vertical line at ``t``: right of it if it fits, else left, else
+    centred on it. Its width is estimated (0.6 em a character, generous for the default
+    font) from the axes' place in the figure, so nothing has to be drawn to place it."""
+    low, high = ax.get_xlim()
+    width = ax.get_position().width * ax.figure.get_figwidth()  # the panel's, in inches
+    where = (t - low) / (high - low)
+    need = 0.6 * fontsize / 72 * len(label) + 0.1
+    if need <= (1 - where) * width:
+        ha, dx = "left", 4
+    elif need <= where * width:
+        ha, dx = "right", -4
+    else:
+        ha, dx = "center", 0
+    ax.annotate(label, (t, 0), textcoords="offset points", xytext=(dx, 8), ha=ha, fontsize=fontsize)
 
 
 def pair_gaps_figure(
@@ -215,5 +243,5 @@ def pair_gaps_figure(
     ax.set_ylabel("exact gap (mm)")
     ax.set_title(title)
     ax.legend(fontsize=7, ncol=3, loc="upper right")
-    fig.tight_layout()
+    fig.subplots_adjust(**PAIR_GAPS_MARGINS)
     return fig

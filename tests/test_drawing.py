@@ -88,13 +88,24 @@ def test_an_error_in_the_block_ends_the_drawing_process_at_once_and_writes_nothi
 
 
 def test_a_ctrl_c_while_sigint_is_held_arrives_when_the_hold_ends():
-    """Sent to this thread, which starts the process (another thread may take one at once)."""
+    """Sent to this thread, which starts the process (another thread may take one at once).
+
+    Python's own handler is installed for the test, as in a plain Python process:
+    what an earlier test of this worker left installed must not decide it. The
+    thread must not hold SIGINT back already, or the hold's end would keep it held.
+    """
+    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, ()), "held before"
     reached = []
-    with pytest.raises(KeyboardInterrupt), drawing._sigint_held():
-        signal.pthread_kill(threading.get_ident(), signal.SIGINT)
-        time.sleep(0.05)
-        reached.append("the end of the hold")  # not interrupted before
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt), drawing._sigint_held():
+            signal.pthread_kill(threading.get_ident(), signal.SIGINT)
+            time.sleep(0.05)
+            reached.append("the end of the hold")  # not interrupted before
+    finally:
+        signal.signal(signal.SIGINT, before)
     assert reached == ["the end of the hold"]
+    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, ()), "still held"
 
 
 @two_cores
@@ -217,3 +228,41 @@ def test_q5_figure_with_fixed_margins_keeps_every_label_inside(limit):
         assert layout_faults(fig) == []
     finally:
         figures.plt.close(fig)
+
+
+@pytest.mark.parametrize("window", [True, False], ids=["with-zoom", "without"])
+@pytest.mark.parametrize("scale", [0.2, 20.0], ids=["contest-like", "gaps-of-metres"])
+def test_q2_figures_with_fixed_margins_keep_every_label_inside(scale, window):
+    """q2's gap history and pair gaps have fixed margins too (``experiments.figures``):
+    gaps of tens of metres (five-digit millimetre labels) over hours must fit, and each
+    moment's label stays inside its panel, wherever the moment falls in it."""
+    times = np.linspace(0.0, 430.0 if scale < 1 else 9000.0, 301)
+    gaps = scale * np.cos(times / times[-1] * 20) - scale / 2
+    drawn = []
+    for at in (30, 150, 280):  # the moment early, in the middle, late
+        t = float(times[at])
+        label = f"first contact {t:.4f} s, benches 100 & 108"
+        zoom = (t - 15.0, float(times[-1])) if window else None
+        drawn.append(
+            figures.gap_history_figure(
+                times,
+                gaps,
+                [(t, label)],
+                "Smallest gap between non-adjacent benches (certified part)",
+                window=zoom,
+                after=(times[at:], -gaps[at:]),
+            )  # fmt: skip
+        )
+    pairs = {f"benches 100 and {j}": scale * np.sin(times / 7 + j) for j in range(102, 109)}
+    title = f"Bench 100 against the benches of the next turn; first contact {times[-1]:.4f} s"
+    drawn.append(figures.pair_gaps_figure(times, pairs, float(times[150]), title))
+    for fig in drawn:
+        try:
+            assert layout_faults(fig) == []
+            renderer = fig.canvas.get_renderer()
+            for ax in fig.axes:
+                for text in ax.texts:
+                    box = text.get_window_extent(renderer)
+                    assert ax.bbox.x0 <= box.x0 and box.x1 <= ax.bbox.x1, text.get_text()
+        finally:
+            figures.plt.close(fig)
