@@ -104,9 +104,20 @@ def same_output(actual: str, expected: str) -> bool:
     return True
 
 
-PAGES_WITH_CODE = [page for page in PAGES if page_cases(page)]
 SLOW_PAGES = {"your-own-variant.md", "05-speed-limit.md", "03-min-pitch.md"}
 """Pages whose blocks take more than a few seconds (whole tasks): the slow tier runs them."""
+
+
+def in_notebook_only(page: Path) -> bool:
+    """A slow chapter: its notebook's run checks its blocks (``test_notebooks.py``), in a real
+    kernel and in the same way; running them here as well would double the slow tier's work.
+    A fast chapter's blocks run here too, so the fast tier checks them."""
+    from experiments.notebooks import chapters
+
+    return page.name in SLOW_PAGES and page in chapters(DOCS)
+
+
+PAGES_WITH_CODE = [page for page in PAGES if page_cases(page) and not in_notebook_only(page)]
 
 
 @pytest.mark.parametrize(

@@ -8,6 +8,8 @@ from experiments.notebooks import chapters, notebook, notebook_path, notebook_te
 
 nbformat = pytest.importorskip("nbformat")
 
+from test_docs import page_cases, same_output  # noqa: E402
+
 
 @pytest.mark.parametrize("chapter", chapters(), ids=lambda p: p.name)
 def test_the_committed_notebook_is_what_the_chapter_generates(chapter):
@@ -21,8 +23,6 @@ def test_the_committed_notebook_is_what_the_chapter_generates(chapter):
 @pytest.mark.parametrize("chapter", chapters(), ids=lambda p: p.name)
 def test_a_notebook_holds_every_runnable_block_of_its_chapter_in_order(chapter):
     """Against the docs test's own parser of the page (``tests/test_docs.py``)."""
-    from test_docs import page_cases
-
     expected = [block["code"].rstrip("\n") for block, _, run in page_cases(chapter) if run]
     code = [cell.source for cell in notebook(chapter).cells if cell.cell_type == "code"]
     assert code == expected
@@ -30,7 +30,11 @@ def test_a_notebook_holds_every_runnable_block_of_its_chapter_in_order(chapter):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("chapter", chapters(), ids=lambda p: p.name)
-def test_the_notebook_runs(chapter, tmp_path):
+def test_the_notebook_runs_and_prints_what_the_page_shows(chapter, tmp_path):
+    """Run in a real kernel, as a reader runs it; every cell with a titled "Output" block after
+    it on the page prints that (``tests/test_docs.py``'s comparison: the words exactly, the
+    numbers to 1e-6). The slow chapters' blocks are checked here only, the fast ones' in the
+    fast tier's ``test_docs.py`` as well."""
     nbclient = pytest.importorskip("nbclient")
     pytest.importorskip("ipykernel")
     book = notebook(chapter)
@@ -38,11 +42,19 @@ def test_the_notebook_runs(chapter, tmp_path):
         book, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
     )
     client.execute()
-    errors = [
-        o
-        for c in book.cells
-        if c.cell_type == "code"
-        for o in c.outputs
-        if o.output_type == "error"
-    ]
+    cells = [cell for cell in book.cells if cell.cell_type == "code"]
+    errors = [o for cell in cells for o in cell.outputs if o.output_type == "error"]
     assert not errors, errors
+    expected = [output for _, output, run in page_cases(chapter) if run]
+    assert len(expected) == len(cells)  # the cells are the runnable blocks, in order
+    compared = 0
+    for k, (cell, output) in enumerate(zip(cells, expected, strict=True)):
+        printed = "".join(
+            o.text for o in cell.outputs if o.output_type == "stream" and o.name == "stdout"
+        )
+        if output is not None:
+            compared += 1
+            assert same_output(printed, output["code"]), (
+                f"{chapter.name}, cell {k} printed\n{printed}\nbut the page shows\n{output['code']}"
+            )
+    assert compared == sum(output is not None for output in expected)
