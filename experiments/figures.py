@@ -195,8 +195,9 @@ def gap_history_figure(
             ax.set_xlim(*limits)
             ax.set_ylim(-60, 60)
             ax.set_title("zoom on the last turns")
-        for t, label in marks:
+        for t, _ in marks:
             ax.axvline(t, color="tab:red", lw=0.8, ls="--")
+        for t, label in marks:  # once every line is drawn: the limits are the panel's
             _mark_label(ax, t, label)
     axes[0].set_title(title, fontsize=10)
     return fig
@@ -204,18 +205,19 @@ def gap_history_figure(
 
 def _mark_label(ax: plt.Axes, t: float, label: str, fontsize: float = 8) -> None:
     """``label`` beside the vertical line at ``t``: right of it if it fits, else left, else
-    centred on it. Its width is estimated (0.6 em a character, generous for the default
-    font) from the axes' place in the figure, so nothing has to be drawn to place it."""
+    centred on it as far as the panel allows. Its width is estimated (0.6 em a character,
+    generous for prose in the default font; digits are 0.64 em) from the axes' place in the
+    figure, so nothing has to be drawn to place it."""
     low, high = ax.get_xlim()
     width = ax.get_position().width * ax.figure.get_figwidth()  # the panel's, in inches
-    where = (t - low) / (high - low)
+    at = (t - low) / (high - low) * width
     need = 0.6 * fontsize / 72 * len(label) + 0.1
-    if need <= (1 - where) * width:
-        ha, dx = "left", 4
-    elif need <= where * width:
-        ha, dx = "right", -4
-    else:
-        ha, dx = "center", 0
+    if need <= width - at:
+        ha, dx = "left", 4.0
+    elif need <= at:
+        ha, dx = "right", -4.0
+    else:  # shifted (in points) to keep it inside the panel, where it is narrower than that
+        ha, dx = "center", 72 * (min(max(at, need / 2), max(width - need / 2, need / 2)) - at)
     ax.annotate(label, (t, 0), textcoords="offset points", xytext=(dx, 8), ha=ha, fontsize=fontsize)
 
 

@@ -3,7 +3,9 @@
 * Every ```python block of ``docs/*.md`` (and of the README) runs, also one indented
   inside an admonition such as an exercise's ``??? success "Answer"`` box. The blocks of
   one page run in order in one fresh namespace (so a page may build on its earlier blocks), in
-  a temporary working directory, with matplotlib's non-interactive backend.
+  a temporary working directory, with matplotlib's non-interactive backend. The slow
+  chapters' blocks run in their notebooks instead (``tests/test_notebooks.py``, which
+  compares their output in the same way); every block of every page is compiled here.
 * A ```text block titled "Output" right after a python block
   (```` ```text title="Output" ````) is what that block prints. The test
   compares it with the real output: the words exactly, the numbers to a
@@ -21,6 +23,7 @@
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import io
 import math
 import re
@@ -108,13 +111,20 @@ SLOW_PAGES = {"your-own-variant.md", "05-speed-limit.md", "03-min-pitch.md"}
 """Pages whose blocks take more than a few seconds (whole tasks): the slow tier runs them."""
 
 
-def in_notebook_only(page: Path) -> bool:
-    """A slow chapter: its notebook's run checks its blocks (``test_notebooks.py``), in a real
-    kernel and in the same way; running them here as well would double the slow tier's work.
-    A fast chapter's blocks run here too, so the fast tier checks them."""
-    from experiments.notebooks import chapters
+CHAPTER = re.compile(r"^\d\d-[a-z0-9-]+\.md$")
+"""A chapter page's name (``experiments.notebooks``'s pattern), which has a notebook."""
+NOTEBOOK_RUNNER = ("nbformat", "nbclient", "ipykernel")
+"""What ``tests/test_notebooks.py`` runs a notebook with (the ``test`` extra)."""
 
-    return page.name in SLOW_PAGES and page in chapters(DOCS)
+
+def in_notebook_only(page: Path) -> bool:
+    """A slow chapter whose notebook can run here: its run checks the page's blocks
+    (``test_notebooks.py``: the same comparison, in a real kernel), so running them here as
+    well would double the slow tier's work. A fast chapter's blocks run here too, so that the
+    fast tier checks them; without the notebook runner, every chapter's run here."""
+    runner = all(importlib.util.find_spec(name) is not None for name in NOTEBOOK_RUNNER)
+    chapter = page.parent == DOCS and CHAPTER.match(page.name) is not None
+    return runner and chapter and page.name in SLOW_PAGES
 
 
 PAGES_WITH_CODE = [page for page in PAGES if page_cases(page) and not in_notebook_only(page)]
@@ -149,6 +159,14 @@ def test_code_blocks_run_and_print_what_the_page_shows(page, tmp_path, monkeypat
             assert same_output(printed.getvalue(), expected["code"]), (
                 f"{where} printed\n{printed.getvalue()}\nbut the page shows\n{expected['code']}"
             )
+
+
+@pytest.mark.parametrize("page", PAGES, ids=[p.name for p in PAGES])
+def test_every_python_block_compiles(page):
+    """Fragments and the blocks of the pages whose code runs elsewhere (a slow chapter's, in its
+    notebook) included: a block that is never run is still valid Python."""
+    for block, _, _ in page_cases(page):
+        compile(block["code"], f"{page.name}, block ending at line {block['line']}", "exec")
 
 
 IMAGE = re.compile(r"!\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")

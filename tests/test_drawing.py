@@ -239,9 +239,10 @@ def test_q2_figures_with_fixed_margins_keep_every_label_inside(scale, window):
     times = np.linspace(0.0, 430.0 if scale < 1 else 9000.0, 301)
     gaps = scale * np.cos(times / times[-1] * 20) - scale / 2
     drawn = []
-    for at in (30, 150, 280):  # the moment early, in the middle, late
+    # the moment early, in the middle, late, and a label too long for either side of it
+    for at, extra in ((30, ""), (150, ""), (280, ""), (150, " (and a longer note)")):
         t = float(times[at])
-        label = f"first contact {t:.4f} s, benches 100 & 108"
+        label = f"first contact {t:.4f} s, benches 100 & 108{extra}"
         zoom = (t - 15.0, float(times[-1])) if window else None
         drawn.append(
             figures.gap_history_figure(
@@ -264,5 +265,6 @@ def test_q2_figures_with_fixed_margins_keep_every_label_inside(scale, window):
                 for text in ax.texts:
                     box = text.get_window_extent(renderer)
                     assert ax.bbox.x0 <= box.x0 and box.x1 <= ax.bbox.x1, text.get_text()
+                    assert ax.bbox.y0 <= box.y0 and box.y1 <= ax.bbox.y1, text.get_text()
         finally:
             figures.plt.close(fig)

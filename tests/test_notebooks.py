@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from experiments.notebooks import chapters, notebook, notebook_path, notebook_text
 
 nbformat = pytest.importorskip("nbformat")
 
-from test_docs import page_cases, same_output  # noqa: E402
+from test_docs import ROOT, page_cases, same_output  # noqa: E402
 
 
 @pytest.mark.parametrize("chapter", chapters(), ids=lambda p: p.name)
@@ -41,14 +43,15 @@ def test_the_notebook_runs_and_prints_what_the_page_shows(chapter, tmp_path):
     client = nbclient.NotebookClient(
         book, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
     )
-    client.execute()
+    client.execute(env={**os.environ, "PYTHONPATH": str(ROOT)})  # this checkout, as test_docs
     cells = [cell for cell in book.cells if cell.cell_type == "code"]
     errors = [o for cell in cells for o in cell.outputs if o.output_type == "error"]
     assert not errors, errors
-    expected = [output for _, output, run in page_cases(chapter) if run]
-    assert len(expected) == len(cells)  # the cells are the runnable blocks, in order
+    runnable = [(block, output) for block, output, run in page_cases(chapter) if run]
+    # each cell is its block, so each page's Output block is compared with its own cell
+    assert [cell.source for cell in cells] == [block["code"].rstrip("\n") for block, _ in runnable]
     compared = 0
-    for k, (cell, output) in enumerate(zip(cells, expected, strict=True)):
+    for k, (cell, (_, output)) in enumerate(zip(cells, runnable, strict=True)):
         printed = "".join(
             o.text for o in cell.outputs if o.output_type == "stream" and o.name == "stdout"
         )
@@ -57,4 +60,5 @@ def test_the_notebook_runs_and_prints_what_the_page_shows(chapter, tmp_path):
             assert same_output(printed, output["code"]), (
                 f"{chapter.name}, cell {k} printed\n{printed}\nbut the page shows\n{output['code']}"
             )
-    assert compared == sum(output is not None for output in expected)
+    shown = chapter.read_text(encoding="utf-8").count('title="Output"')
+    assert compared == shown, f"{chapter.name}: {shown - compared} Output blocks follow no cell"
