@@ -111,10 +111,10 @@ SLOW_PAGES = {"your-own-variant.md", "05-speed-limit.md", "03-min-pitch.md"}
 """Pages whose blocks take more than a few seconds (whole tasks): the slow tier runs them."""
 
 
-CHAPTER = re.compile(r"^\d\d-[a-z0-9-]+\.md$")
-"""A chapter page's name (``experiments.notebooks``'s pattern), which has a notebook."""
-NOTEBOOK_RUNNER = ("nbformat", "nbclient", "ipykernel")
-"""What ``tests/test_notebooks.py`` runs a notebook with (the ``test`` extra)."""
+NOTEBOOK_RUNNER = all(
+    importlib.util.find_spec(name) is not None for name in ("nbformat", "nbclient", "ipykernel")
+)
+"""Whether ``tests/test_notebooks.py`` can run a chapter's notebook here (the ``test`` extra)."""
 
 
 def in_notebook_only(page: Path) -> bool:
@@ -122,9 +122,11 @@ def in_notebook_only(page: Path) -> bool:
     (``test_notebooks.py``: the same comparison, in a real kernel), so running them here as
     well would double the slow tier's work. A fast chapter's blocks run here too, so that the
     fast tier checks them; without the notebook runner, every chapter's run here."""
-    runner = all(importlib.util.find_spec(name) is not None for name in NOTEBOOK_RUNNER)
-    chapter = page.parent == DOCS and CHAPTER.match(page.name) is not None
-    return runner and chapter and page.name in SLOW_PAGES
+    if page.name not in SLOW_PAGES or not NOTEBOOK_RUNNER:
+        return False
+    from experiments.notebooks import chapters  # imports nbformat, which is there
+
+    return page in chapters(DOCS)
 
 
 PAGES_WITH_CODE = [page for page in PAGES if page_cases(page) and not in_notebook_only(page)]

@@ -25,9 +25,17 @@ def test_the_committed_notebook_is_what_the_chapter_generates(chapter):
 @pytest.mark.parametrize("chapter", chapters(), ids=lambda p: p.name)
 def test_a_notebook_holds_every_runnable_block_of_its_chapter_in_order(chapter):
     """Against the docs test's own parser of the page (``tests/test_docs.py``)."""
-    expected = [block["code"].rstrip("\n") for block, _, run in page_cases(chapter) if run]
-    code = [cell.source for cell in notebook(chapter).cells if cell.cell_type == "code"]
-    assert code == expected
+    assert _code(notebook(chapter)) == _runnable_code(chapter)
+
+
+def _code(book) -> list[str]:
+    """The sources of a notebook's code cells, in order."""
+    return [cell.source for cell in book.cells if cell.cell_type == "code"]
+
+
+def _runnable_code(chapter) -> list[str]:
+    """The code of the chapter's runnable blocks, in page order, as its cells hold it."""
+    return [block["code"].rstrip("\n") for block, _, run in page_cases(chapter) if run]
 
 
 @pytest.mark.slow
@@ -47,11 +55,11 @@ def test_the_notebook_runs_and_prints_what_the_page_shows(chapter, tmp_path):
     cells = [cell for cell in book.cells if cell.cell_type == "code"]
     errors = [o for cell in cells for o in cell.outputs if o.output_type == "error"]
     assert not errors, errors
-    runnable = [(block, output) for block, output, run in page_cases(chapter) if run]
     # each cell is its block, so each page's Output block is compared with its own cell
-    assert [cell.source for cell in cells] == [block["code"].rstrip("\n") for block, _ in runnable]
+    assert _code(book) == _runnable_code(chapter)
+    outputs = [output for _, output, run in page_cases(chapter) if run]
     compared = 0
-    for k, (cell, (_, output)) in enumerate(zip(cells, runnable, strict=True)):
+    for k, (cell, output) in enumerate(zip(cells, outputs, strict=True)):
         printed = "".join(
             o.text for o in cell.outputs if o.output_type == "stream" and o.name == "stdout"
         )
