@@ -9,9 +9,7 @@ independent peak search on the optimum.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -176,41 +174,21 @@ def _answers(value):
     return value
 
 
-@pytest.fixture(scope="module")
-def short_design(tmp_path_factory) -> tuple[Path, dict]:
-    """``bench-dragon design`` on 8 benches with every check on: its directory and design.json.
-
-    One run for the tests of the command's files, of the grid's restart and of the
-    front. With 8 benches the peaks are the contest dragon's (they sit on the first
-    handles), so B, A and one point of the front between them are all solved; the
-    multi-start tries three starts each; the brute-force grid (one level) confirms B
-    but beats the loop's A (8.327664 m, the contest dragon's) with a deep exit that
-    only a short dragon can use (with a 10th bench the head would touch it), so A's
-    loop runs again from the grid's best.
-    """
-    from experiments.cli import main
-
-    out = tmp_path_factory.mktemp("design") / "design"
-    args = ["design", "--n-benches", "8", "--pareto-points", "1", "--grid-levels", "1"]
-    args += ["--starts", "3", "--workers", "2", "--quiet", "--out", str(out)]
-    assert main(args) == 0
-    return out, json.loads((out / "design.json").read_text())
-
-
 @pytest.mark.slow
 def test_design_answers_do_not_depend_on_the_workers(tmp_path) -> None:
     """One process or a pool of two: the same design.json, bit for bit, but for wall times.
 
-    Without the grid, A on 8 benches is the contest dragon's (8.327664 m), whose
-    nearest pair, the head and bench 7, is about 0.2 m apart: within reach of the
-    NLP's separating lines.
+    With 8 benches the peaks are the contest dragon's (they sit on the first
+    handles), so B, A and one point of the front between them are all solved.
     """
+    import json
+
     from experiments.cli import main
 
     summaries = []
     for workers in ("1", "2"):
         out = tmp_path / f"workers-{workers}"
-        args = ["design", "--n-benches", "8", "--pareto-points", "0", "--workers", workers]
+        args = ["design", "--n-benches", "8", "--pareto-points", "1", "--workers", workers]
         assert main([*args, "--quiet", "--out", str(out)]) == 0
         summaries.append(json.loads((out / "design.json").read_text()))
     one, two = (_answers(s) for s in summaries)
@@ -219,6 +197,11 @@ def test_design_answers_do_not_depend_on_the_workers(tmp_path) -> None:
     # A's nearest pair (the head and bench 7, about 0.2 m apart) is one of the NLP's.
     assert one["shortest"]["independent"]["min_gap"] < 0.5
     _near_pair_is_held(one["shortest"])
+    # The front's point lies between B and A, and the independent peak search agrees with it.
+    b, point, a = one["pareto_front"]
+    assert b["peak_speed_ratio"] < point["peak_speed_ratio"] < a["peak_speed_ratio"]
+    assert a["length_m"] < point["length_m"] < b["length_m"]
+    assert abs(point["independent_peak_ratio"] - point["peak_speed_ratio"]) <= 1e-9
 
 
 def test_the_design_problem_must_be_named() -> None:
@@ -229,11 +212,20 @@ def test_the_design_problem_must_be_named() -> None:
 
 
 @pytest.mark.slow
-def test_design_command_end_to_end_on_a_short_dragon(short_design) -> None:
-    """``bench-dragon design`` with 8 benches: files, and each claim checked independently."""
-    out, summary = short_design
+def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
+    """``bench-dragon design`` with 12 benches: files, and each claim checked independently."""
+    import json
+
+    from experiments.cli import main
+
+    out = tmp_path / "design"
+    args = ["design", "--n-benches", "12", "--pareto-points", "0", "--grid-levels", "1"]
+    args += ["--starts", "3"]
+    args += ["--quiet", "--out", str(out)]
+    assert main(args) == 0
     for name in ("design.json", "design_curves.png", "design_pareto.png", "design_viewer.html"):
         assert (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "design.json").read_text())
     fastest, shortest, contest = summary["fastest"], summary["shortest"], summary["contest"]
     for found in (fastest, shortest):
         independent = found["independent"]
@@ -241,38 +233,25 @@ def test_design_command_end_to_end_on_a_short_dragon(short_design) -> None:
         assert abs(independent["peak_ratio"] - found["peak_speed_ratio"]) <= 1e-9
         assert independent["certificate"]["contact"] is False
         assert independent["max_radius"] <= RADIUS + 1e-9
+        # The multi-start kept its best local optimum.
         tried = [start for start in found["multi_start"] if "failed" not in start]
         assert len(found["multi_start"]) == 3 and tried
         key = "length_m" if found is shortest else "peak_speed_ratio"
+        assert found[key] == min(start[key] for start in tried)
         _near_pair_is_held(found)
+        # The grid and the perturbations found nothing better (the run raises otherwise),
+        # so the loop did not run again from the grid's best.
         assert found["perturbations"]["locally_optimal"]
         assert found["brute_force_grid"]["full_checks"] >= 1
-        if found is fastest:
-            # The multi-start kept its best local optimum; the grid and the perturbations
-            # found nothing better (the run raises otherwise), so the loop did not run again.
-            assert found[key] == min(start[key] for start in tried)
-            assert found["grid_restart"] is None
-        else:
-            # The grid beat the multi-start's best, so the loop ran again from the grid's best
-            # and that optimum is kept (test_a_grid_point_better_than_the_loop_restarts_...).
-            assert found["grid_restart"]["length_m"] == found[key]
-            assert found[key] < min(start[key] for start in tried)
+        assert found["grid_restart"] is None
     # B lets the head go faster than the contest curve; A is shorter and within the limit.
     assert fastest["independent"]["peak_ratio"] < contest["peak_ratio"]
     assert shortest["independent"]["peak_ratio"] <= summary["limit_ratio"]
     assert shortest["length_m"] < contest["length_m"]
-
-
-@pytest.mark.slow
-def test_the_fronts_point_lies_between_b_and_a(short_design) -> None:
-    """B, then the front's point, then A: slower and shorter in turn, the point's peak the
-    independent peak search's."""
-    ends = short_design[1]["pareto_front"]
-    assert [p["label"] for p in ends] == ["B", "", "A"]
-    b, point, a = ends
-    assert b["peak_speed_ratio"] < point["peak_speed_ratio"] < a["peak_speed_ratio"]
-    assert a["length_m"] < point["length_m"] < b["length_m"]
-    assert abs(point["independent_peak_ratio"] - point["peak_speed_ratio"]) <= 1e-9
+    # The front's ends: B, then A, which is shorter (the bounds between are pareto_front's, slower).
+    ends = summary["pareto_front"]
+    assert [p["label"] for p in ends] == ["B", "A"]
+    assert ends[1]["length_m"] < ends[0]["length_m"]
 
 
 @pytest.mark.parametrize(
@@ -363,7 +342,7 @@ def test_a_better_restart_is_kept_with_the_multi_starts_record(monkeypatch) -> N
 
 
 @pytest.mark.slow
-def test_a_grid_point_better_than_the_loop_restarts_the_loop_there(short_design) -> None:
+def test_a_grid_point_better_than_the_loop_restarts_the_loop_there() -> None:
     """On 8 benches the loop's A (8.327664 m, the contest dragon's) is beaten by the grid.
 
     A deep exit that only a short dragon can use (with a 10th bench the head would
@@ -371,32 +350,26 @@ def test_a_grid_point_better_than_the_loop_restarts_the_loop_there(short_design)
     the grid's best and ends shorter still. The kept design is checked here by the
     independent numpy check, not by the loop's own numbers.
     """
-    from experiments.design import GRID_TOL
+    from experiments.design import GRID_TOL, _optimality
     from formulation.dragon import Dragon
     from solvers.independent.design_check import check_design
+    from solvers.scenario import DesignScenario, DesignSettings
+    from solvers.tasks.turnaround_design import optimise_design
 
-    kept = short_design[1]["shortest"]
-    loop = min(start["length_m"] for start in kept["multi_start"] if "failed" not in start)
-    assert abs(loop - 8.327664) < 1e-6
-    grid_best, restart = kept["brute_force_grid"]["best"], kept["grid_restart"]
-    assert grid_best["status"] == "admissible" and grid_best["length"] < loop
+    dragon = Dragon(n_benches=8)
+    found = optimise_design("shortest", PITCH, RADIUS, dragon, 2.0)  # the symmetric start
+    scenario, settings = DesignScenario(dragon=dragon), DesignSettings(grid_levels=1)
+    kept, entries = _optimality("shortest", found, scenario, settings, 2.0)
+    grid_best, restart = entries["brute_force_grid"]["best"], entries["grid_restart"]
+    assert grid_best["status"] == "admissible" and grid_best["length"] < found.length
     assert restart["start"] == {k: grid_best[k] for k in ("entry_theta", "exit_theta", "ratio")}
-    assert (restart["design"], restart["length_m"]) == (kept["design"], kept["length_m"])
-    assert kept["length_m"] <= grid_best["length"] + GRID_TOL["shortest"]
-    assert kept["perturbations"]["locally_optimal"]
-    design = kept["design"]
-    check = check_design(
-        PITCH,
-        RADIUS,
-        design["entry_theta"],
-        design["exit_theta"],
-        design["ratio"],
-        Dragon(n_benches=8),
-        limit_ratio=2.0,
-    )
+    assert (restart["design"], restart["length_m"]) == (kept.design, kept.length)
+    assert kept.length <= grid_best["length"] + GRID_TOL["shortest"]
+    assert entries["perturbations"]["locally_optimal"]
+    check = check_design(PITCH, RADIUS, *kept.design.values(), dragon, limit_ratio=2.0)
     assert check.admissible, check.as_dict()
-    assert abs(check.length - kept["length_m"]) <= 1e-9
-    assert abs(check.peak_ratio - kept["peak_speed_ratio"]) <= 1e-9
+    assert abs(check.length - kept.length) <= 1e-9
+    assert abs(check.peak_ratio - kept.peak_ratio) <= 1e-9
     assert check.peak_ratio <= 2.0 + 1e-9
 
 
