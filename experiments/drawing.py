@@ -13,6 +13,14 @@ the drawing functions get the same arrays (pickled exactly) and matplotlib's
 Agg backend is deterministic. The drawing process has matplotlib's default
 settings: a change of ``rcParams`` or style in this process does not reach it.
 
+Figures handed over together (:meth:`SideDrawing.together`) are drawn side by
+side once this process is idle: the drawing process draws the first and a
+copy of it, forked with matplotlib already loaded (it imports no CasADi, and
+has no thread but its own), draws each other one and sends its PNG bytes
+back through a pipe. q2 hands its last two figures over together, once their
+data is ready: its wait for the figures went from 0.31-0.39 s to 0.21-0.32 s
+(four runs each).
+
 On one core, or inside a pool's worker (``bench-dragon all``), each figure is
 drawn here, at once, when it is handed over.
 """
@@ -20,7 +28,10 @@ drawn here, at once, when it is handed over.
 from __future__ import annotations
 
 import contextlib
+import os
+import pickle
 import signal
+import sys
 from collections.abc import Iterator
 from concurrent.futures import Future
 from pathlib import Path
@@ -46,6 +57,7 @@ class SideDrawing:
         self._beside = beside
         self._pool = InProcess()
         self._drawn: list[tuple[Path, Future[bytes]]] = []
+        self._batch: list[tuple[Path, tuple]] | None = None
 
     def __enter__(self) -> SideDrawing:
         self._pool = side_process(imports=(FIGURES,)) if self._beside else InProcess()
@@ -67,8 +79,34 @@ class SideDrawing:
         strings). They are pickled when the process takes the job, so they
         must not be changed after they are handed over.
         """
+        if self._batch is not None:
+            self._batch.append((Path(path), (figure, args, kwargs)))
+            return
         future = self._pool.submit(_png, figure, args, kwargs)
         self._drawn.append((Path(path), future))
+
+    @contextlib.contextmanager
+    def together(self) -> Iterator[None]:
+        """The figures handed over in this block are drawn side by side, once it ends.
+
+        They are handed over as one job as the block ends (not at all if it ends
+        by an error), and drawn at once by the drawing process and copies of it
+        (module docstring); here (one core, or a pool's worker) one after the
+        other. Their files are saved by :meth:`wait`, in order, as any other.
+        """
+        if self._batch is not None:
+            raise RuntimeError("together() blocks do not nest")
+        self._batch = []
+        try:
+            yield
+            batch = self._batch
+        finally:
+            self._batch = None
+        if not batch:
+            return
+        drawn = self._pool.submit(_pngs, [job for _, job in batch])
+        for k, (path, _) in enumerate(batch):
+            self._drawn.append((path, _item(drawn, k)))
 
     def wait(self) -> list[Path]:
         """Save every figure handed so far, in order; their paths, or the first drawing's error.
@@ -127,7 +165,13 @@ def _sigint_held() -> Iterator[None]:
 
 
 def _nothing() -> None:
-    """A job that starts the pool's process (which imports the figure modules)."""
+    """A job that starts the pool's process (which imports the figure modules).
+
+    It also marks the process as the drawing process, which may fork copies of
+    itself (:func:`_pngs`): it has imported no CasADi.
+    """
+    global _IN_DRAWING_PROCESS
+    _IN_DRAWING_PROCESS = True
 
 
 def _png(figure: str, args: tuple, kwargs: dict[str, Any]) -> bytes:
@@ -135,3 +179,112 @@ def _png(figure: str, args: tuple, kwargs: dict[str, Any]) -> bytes:
     from experiments import figures
 
     return figures.png_bytes(getattr(figures, figure)(*args, **kwargs))
+
+
+def _pngs(jobs: list[tuple]) -> list[bytes | BaseException]:
+    """The PNGs of ``jobs`` (each ``(figure, args, kwargs)`` of :func:`_png`), side by side.
+
+    In the drawing process on Linux the first is drawn here and each other
+    one in a forked copy of this process (:func:`_forked`); elsewhere (in
+    the main process, on one core or in a pool's worker, where forking CasADi
+    is not safe; or where a copy could not be made to end with its parent)
+    one after the other. A drawing's error is its entry, so that each
+    file's error is raised for that file (:func:`_item`).
+    """
+    side = _forked if _IN_DRAWING_PROCESS and _FORKS else _at_once
+    others = [side(job) for job in jobs[1:]]
+    try:
+        first = _at_once(jobs[0])()
+    finally:  # every copy is waited for, whatever happens here
+        rest = [other() for other in others]
+    return [first, *rest]
+
+
+def _at_once(job: tuple):
+    """``job`` drawn here, now: a function that returns its PNG (or its error)."""
+    try:
+        png: bytes | BaseException = _png(*job)
+    except Exception as error:  # noqa: BLE001 - raised for its file by _item
+        png = error
+    return lambda: png
+
+
+def _forked(job: tuple):
+    """``job`` drawn by a forked copy of this process: a function that waits for its PNG.
+
+    The copy sends back the pickled PNG (or error) through a pipe and ends
+    without cleaning up after this process (``os._exit``). It ends with this
+    process too (Linux: the parent-death signal), which a ``SideDrawing``
+    ends by SIGTERM after an error or Ctrl-C; SIGINT it holds back, as this
+    process does (the mask is inherited).
+    """
+    read, write = os.pipe()
+    parent = os.getpid()
+    pid = os.fork()
+    if pid == 0:  # the copy
+        status = 1
+        try:
+            os.close(read)
+            _die_with_parent(parent)
+            answer = pickle.dumps(_at_once(job)())
+            with os.fdopen(write, "wb") as pipe:
+                pipe.write(answer)
+            status = 0
+        finally:
+            os._exit(status)
+    os.close(write)
+
+    def wait() -> bytes | BaseException:
+        with os.fdopen(read, "rb") as pipe:
+            answer = pipe.read()
+        _, status = os.waitpid(pid, 0)
+        with contextlib.suppress(Exception):  # a cut-off answer is no answer
+            return pickle.loads(answer)
+        return RuntimeError(
+            f"the copy of the drawing process drawing {job[0]} ended without an answer "
+            f"(wait status {status})"
+        )
+
+    return wait
+
+
+def _die_with_parent(parent: int) -> None:
+    """Have Linux end this process (SIGTERM) when its parent ``parent`` ends; elsewhere nothing.
+
+    A parent that ended before the request (this process was re-parented) ends it at once.
+    """
+    with contextlib.suppress(OSError, AttributeError):
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+_PR_SET_PDEATHSIG = 1
+"""prctl's option for the signal sent when the parent ends (linux/prctl.h)."""
+_FORKS = sys.platform.startswith("linux")
+"""Whether figures drawn together are drawn by forked copies: where a copy can be made to
+end with its parent (prctl), which also spares macOS's fork-unsafe system libraries."""
+_IN_DRAWING_PROCESS = False
+"""True in the drawing process (set by its first job, :func:`_nothing`)."""
+
+
+def _item(drawn: Future, k: int) -> Future[bytes]:
+    """A future of entry ``k`` of ``drawn`` (a :func:`_pngs` job): its PNG, or its error."""
+    item: Future[bytes] = Future()
+
+    def settle(done: Future) -> None:
+        if done.cancelled():  # the pool was abandoned before it began
+            item.cancel()
+            return
+        error = done.exception()
+        entry = error if error is not None else done.result()[k]
+        if isinstance(entry, BaseException):
+            item.set_exception(entry)
+        else:
+            item.set_result(entry)
+
+    drawn.add_done_callback(settle)
+    return item
