@@ -15,11 +15,11 @@ settings: a change of ``rcParams`` or style in this process does not reach it.
 
 Figures handed over together (:meth:`SideDrawing.together`) are drawn side by
 side once this process is idle: the drawing process draws the first and a
-copy of it, forked with matplotlib already loaded (it imports no CasADi, and
-has no thread but its own), draws each other one and sends its PNG bytes
-back through a pipe. q2 hands its last two figures over together, once their
-data is ready: its wait for the figures went from 0.31-0.39 s to 0.21-0.32 s
-(four runs each).
+copy of it, forked with matplotlib already loaded, draws each other one and
+sends its PNG bytes back (:mod:`experiments.forking`, which says when that is
+safe; elsewhere they are drawn one after the other). q2 hands its last two
+figures over together, once their data is ready: its wait for the figures went
+from 0.31-0.39 s to 0.21-0.32 s (four runs each).
 
 On one core, or inside a pool's worker (``bench-dragon all``), each figure is
 drawn here, at once, when it is handed over.
@@ -28,19 +28,22 @@ drawn here, at once, when it is handed over.
 from __future__ import annotations
 
 import contextlib
-import os
-import pickle
 import signal
-import sys
 from collections.abc import Iterator
 from concurrent.futures import Future
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from experiments import forking
 from experiments.atomic import atomic_write_bytes
 from experiments.pools import InProcess, abandon, finish, side_process
 from experiments.preload import FIGURES
+
+Job = tuple[str, tuple, dict[str, Any]]
+"""A figure to draw: the name of its function in ``experiments.figures``, its args and kwargs."""
+_IN_DRAWING_PROCESS = False
+"""True in the drawing process (set by its first job, :func:`_nothing`)."""
 
 
 class SideDrawing:
@@ -57,7 +60,7 @@ class SideDrawing:
         self._beside = beside
         self._pool = InProcess()
         self._drawn: list[tuple[Path, Future[bytes]]] = []
-        self._batch: list[tuple[Path, tuple]] | None = None
+        self._batch: list[tuple[Path, Job]] | None = None
 
     def __enter__(self) -> SideDrawing:
         self._pool = side_process(imports=(FIGURES,)) if self._beside else InProcess()
@@ -112,17 +115,18 @@ class SideDrawing:
         """Save every figure handed so far, in order; their paths, or the first drawing's error.
 
         The PNG files are written here, atomically: a drawing process ended
-        half way leaves nothing behind.
+        half way leaves nothing behind. After an error the figures after it are
+        dropped, not saved by a later call.
         """
+        drawn, self._drawn = self._drawn, []  # after an error, the figures left are dropped
         saved = []
-        for path, future in self._drawn:
+        for path, future in drawn:
             try:
                 png = future.result()
             except Exception as error:
                 error.add_note(f"while drawing {path.name}")
                 raise
             saved.append(atomic_write_bytes(path, png))
-        self._drawn.clear()
         return saved
 
     def __exit__(
@@ -168,10 +172,16 @@ def _nothing() -> None:
     """A job that starts the pool's process (which imports the figure modules).
 
     It also marks the process as the drawing process, which may fork copies of
-    itself (:func:`_pngs`): it has imported no CasADi.
+    itself to draw figures side by side (:func:`experiments.forking.allow`).
     """
     global _IN_DRAWING_PROCESS
     _IN_DRAWING_PROCESS = True
+    forking.allow()
+
+
+def _copies_forked() -> int:
+    """A job: how many copies the drawing process has forked (for the tests)."""
+    return forking.copies_forked()
 
 
 def _png(figure: str, args: tuple, kwargs: dict[str, Any]) -> bytes:
@@ -181,94 +191,13 @@ def _png(figure: str, args: tuple, kwargs: dict[str, Any]) -> bytes:
     return figures.png_bytes(getattr(figures, figure)(*args, **kwargs))
 
 
-def _pngs(jobs: list[tuple]) -> list[bytes | BaseException]:
-    """The PNGs of ``jobs`` (each ``(figure, args, kwargs)`` of :func:`_png`), side by side.
+def _pngs(jobs: list[Job]) -> list[bytes | BaseException]:
+    """The PNGs of ``jobs`` (those of :func:`_png`), an error where a figure fails.
 
-    In the drawing process on Linux the first is drawn here and each other
-    one in a forked copy of this process (:func:`_forked`); elsewhere (in
-    the main process, on one core or in a pool's worker, where forking CasADi
-    is not safe; or where a copy could not be made to end with its parent)
-    one after the other. A drawing's error is its entry, so that each
-    file's error is raised for that file (:func:`_item`).
+    Drawn side by side in the drawing process (:func:`experiments.forking.side_by_side`);
+    in this process (one core, or a pool's worker) one after the other.
     """
-    side = _forked if _IN_DRAWING_PROCESS and _FORKS else _at_once
-    others = [side(job) for job in jobs[1:]]
-    try:
-        first = _at_once(jobs[0])()
-    finally:  # every copy is waited for, whatever happens here
-        rest = [other() for other in others]
-    return [first, *rest]
-
-
-def _at_once(job: tuple):
-    """``job`` drawn here, now: a function that returns its PNG (or its error)."""
-    try:
-        png: bytes | BaseException = _png(*job)
-    except Exception as error:  # noqa: BLE001 - raised for its file by _item
-        png = error
-    return lambda: png
-
-
-def _forked(job: tuple):
-    """``job`` drawn by a forked copy of this process: a function that waits for its PNG.
-
-    The copy sends back the pickled PNG (or error) through a pipe and ends
-    without cleaning up after this process (``os._exit``). It ends with this
-    process too (Linux: the parent-death signal), which a ``SideDrawing``
-    ends by SIGTERM after an error or Ctrl-C; SIGINT it holds back, as this
-    process does (the mask is inherited).
-    """
-    read, write = os.pipe()
-    parent = os.getpid()
-    pid = os.fork()
-    if pid == 0:  # the copy
-        status = 1
-        try:
-            os.close(read)
-            _die_with_parent(parent)
-            answer = pickle.dumps(_at_once(job)())
-            with os.fdopen(write, "wb") as pipe:
-                pipe.write(answer)
-            status = 0
-        finally:
-            os._exit(status)
-    os.close(write)
-
-    def wait() -> bytes | BaseException:
-        with os.fdopen(read, "rb") as pipe:
-            answer = pipe.read()
-        _, status = os.waitpid(pid, 0)
-        with contextlib.suppress(Exception):  # a cut-off answer is no answer
-            return pickle.loads(answer)
-        return RuntimeError(
-            f"the copy of the drawing process drawing {job[0]} ended without an answer "
-            f"(wait status {status})"
-        )
-
-    return wait
-
-
-def _die_with_parent(parent: int) -> None:
-    """Have Linux end this process (SIGTERM) when its parent ``parent`` ends; elsewhere nothing.
-
-    A parent that ended before the request (this process was re-parented) ends it at once.
-    """
-    with contextlib.suppress(OSError, AttributeError):
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-    if os.getppid() != parent:
-        os._exit(1)
-
-
-_PR_SET_PDEATHSIG = 1
-"""prctl's option for the signal sent when the parent ends (linux/prctl.h)."""
-_FORKS = sys.platform.startswith("linux")
-"""Whether figures drawn together are drawn by forked copies: where a copy can be made to
-end with its parent (prctl), which also spares macOS's fork-unsafe system libraries."""
-_IN_DRAWING_PROCESS = False
-"""True in the drawing process (set by its first job, :func:`_nothing`)."""
+    return forking.side_by_side(_png, jobs, elsewhere=_IN_DRAWING_PROCESS)
 
 
 def _item(drawn: Future, k: int) -> Future[bytes]:

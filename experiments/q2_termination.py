@@ -151,7 +151,7 @@ def _figures(
     latest = scenario.reachable_time()
     window = (max(0.0, found.time - 15.0 / scenario.head_speed), latest)
     after = np.linspace(found.time, latest, 300)
-    with drawing.together():  # drawn side by side once both are handed over: nothing follows
+    with drawing.together():  # side by side, as the block ends: only the tables are left to write
         drawing.draw(
             "gap_history_figure",
             out / "q2_gap.png",

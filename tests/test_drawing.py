@@ -6,8 +6,10 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import threading
 import time
+import traceback
 from pathlib import Path
 
 import numpy as np
@@ -45,11 +47,27 @@ def _hand_out(side: SideDrawing, out: Path, together: bool = False) -> None:
             side.draw(figure, out / name, *args, **kwargs)
 
 
+@pytest.fixture
+def alarm():
+    """A test that waits on forked copies fails after a minute instead of hanging the run."""
+
+    def expired(signum, frame):
+        raise TimeoutError("the figures were not drawn within 60 s")
+
+    before = signal.signal(signal.SIGALRM, expired)
+    signal.alarm(60)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, before)
+
+
 @pytest.mark.parametrize("together", [False, True], ids=["one by one", "together"])
 @pytest.mark.parametrize("beside", [False, pytest.param(True, marks=two_cores)])
-def test_figures_drawn_anywhere_are_the_bytes_save_figure_writes_here(tmp_path, beside, together):
-    """Another process (or copies of it, side by side) or this one: each file is the PNG of the
-    figure saved in this process."""
+def test_figures_drawn_anywhere_are_the_bytes_save_figure_writes_here(
+    tmp_path, beside, together, alarm
+):
+    """Another process (with copies of it side by side, on Linux) or this one: each file is
+    the PNG of the figure saved in this process."""
     here = tmp_path / "here"
     here.mkdir()
     for name, (figure, args, kwargs) in FIGURES.items():
@@ -59,6 +77,10 @@ def test_figures_drawn_anywhere_are_the_bytes_save_figure_writes_here(tmp_path, 
     with SideDrawing(beside) as side:
         assert isinstance(side._pool, InProcess) is not beside
         _hand_out(side, out, together)
+        if beside:  # the pool's one process takes its jobs in turn: this one after the figures
+            copies = side._pool.submit(drawing._copies_forked).result()
+            forks = together and sys.platform.startswith("linux")
+            assert copies == (len(FIGURES) - 1 if forks else 0)
     assert sorted(p.name for p in out.iterdir()) == sorted(FIGURES)
     for name in FIGURES:
         assert (out / name).read_bytes() == (here / name).read_bytes(), name
@@ -79,16 +101,36 @@ def test_a_failed_drawing_raises_its_error_naming_the_file_and_writes_nothing_af
 
 
 @pytest.mark.parametrize("beside", [False, pytest.param(True, marks=two_cores)])
-def test_a_failed_drawing_among_figures_drawn_together_raises_for_its_own_file(tmp_path, beside):
+def test_a_failed_drawing_among_figures_drawn_together_raises_for_its_own_file(
+    tmp_path, beside, alarm
+):
     """Drawn side by side, the errors still come in the order handed over: the files before
-    the failed one are written, it and those after it are not."""
+    the failed one are written, it and those after it (another figure) are not. The error
+    carries the traceback of where it was raised (``figures.py``), from any process."""
     figure, args, kwargs = FIGURES["pairs.png"]
+    other, other_args, other_kwargs = FIGURES["gap.png"]
     raised = pytest.raises(ValueError, match="same first dimension")
     with raised as caught, SideDrawing(beside) as side, side.together():
         side.draw(figure, tmp_path / "good.png", *args, **kwargs)
         side.draw(figure, tmp_path / "bad.png", TIMES[:5], GAPS, 4.0, "bad")
-        side.draw(figure, tmp_path / "after.png", *args, **kwargs)
+        side.draw(other, tmp_path / "after.png", *other_args, **other_kwargs)
     assert "while drawing bad.png" in caught.value.__notes__
+    trace = "".join(traceback.format_exception(caught.value))
+    assert "figures.py" in trace and "pair_gaps_figure" in trace
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["good.png"]
+
+
+def test_an_error_caught_in_the_block_drops_the_figures_after_it(tmp_path):
+    """``wait`` raises the first drawing's error once: leaving the block afterwards neither
+    raises it again nor saves the figures after the failed one."""
+    figure, args, kwargs = FIGURES["pairs.png"]
+    with SideDrawing(beside=False) as side:
+        side.draw(figure, tmp_path / "good.png", *args, **kwargs)
+        side.draw(figure, tmp_path / "bad.png", TIMES[:5], GAPS, 4.0, "bad")
+        side.draw(figure, tmp_path / "after.png", *args, **kwargs)
+        with pytest.raises(ValueError, match="same first dimension") as caught:
+            side.wait()
+        assert caught.value.__notes__.count("while drawing bad.png") == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["good.png"]
 
 
@@ -129,7 +171,7 @@ def _running(pid: int) -> bool:
     not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists(),
     reason="no /proc/<pid>/task/<tid>/children",
 )
-def test_the_copies_drawing_side_by_side_end_with_the_drawing_process(tmp_path):
+def test_the_copies_drawing_side_by_side_end_with_the_drawing_process(tmp_path, alarm):
     """An error in the ``with`` block ends the drawing process at once, and Linux ends the
     copy it forked for the figure drawn beside it; no file is written.
 
