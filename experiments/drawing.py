@@ -13,14 +13,6 @@ the drawing functions get the same arrays (pickled exactly) and matplotlib's
 Agg backend is deterministic. The drawing process has matplotlib's default
 settings: a change of ``rcParams`` or style in this process does not reach it.
 
-Figures handed over together (:meth:`SideDrawing.together`) are drawn side by
-side once this process is idle: the drawing process draws the first and a
-copy of it, forked with matplotlib already loaded, draws each other one and
-sends its PNG bytes back (:mod:`experiments.forking`, which says when that is
-safe; elsewhere they are drawn one after the other). q2 hands its last two
-figures over together, once their data is ready: its wait for the figures went
-from 0.31-0.39 s to 0.21-0.32 s (four runs each).
-
 On one core, or inside a pool's worker (``bench-dragon all``), each figure is
 drawn here, at once, when it is handed over.
 """
@@ -35,15 +27,9 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from experiments import forking
 from experiments.atomic import atomic_write_bytes
 from experiments.pools import InProcess, abandon, finish, side_process
 from experiments.preload import FIGURES
-
-Job = tuple[str, tuple, dict[str, Any]]
-"""A figure to draw: the name of its function in ``experiments.figures``, its args and kwargs."""
-_IN_DRAWING_PROCESS = False
-"""True in the drawing process (set by its first job, :func:`_nothing`)."""
 
 
 class SideDrawing:
@@ -60,7 +46,6 @@ class SideDrawing:
         self._beside = beside
         self._pool = InProcess()
         self._drawn: list[tuple[Path, Future[bytes]]] = []
-        self._batch: list[tuple[Path, Job]] | None = None
 
     def __enter__(self) -> SideDrawing:
         self._pool = side_process(imports=(FIGURES,)) if self._beside else InProcess()
@@ -82,51 +67,24 @@ class SideDrawing:
         strings). They are pickled when the process takes the job, so they
         must not be changed after they are handed over.
         """
-        if self._batch is not None:
-            self._batch.append((Path(path), (figure, args, kwargs)))
-            return
         future = self._pool.submit(_png, figure, args, kwargs)
         self._drawn.append((Path(path), future))
-
-    @contextlib.contextmanager
-    def together(self) -> Iterator[None]:
-        """The figures handed over in this block are drawn side by side, once it ends.
-
-        They are handed over as one job as the block ends (not at all if it ends
-        by an error), and drawn at once by the drawing process and copies of it
-        (module docstring); here (one core, or a pool's worker) one after the
-        other. Their files are saved by :meth:`wait`, in order, as any other.
-        """
-        if self._batch is not None:
-            raise RuntimeError("together() blocks do not nest")
-        self._batch = []
-        try:
-            yield
-            batch = self._batch
-        finally:
-            self._batch = None
-        if not batch:
-            return
-        drawn = self._pool.submit(_pngs, [job for _, job in batch])
-        for k, (path, _) in enumerate(batch):
-            self._drawn.append((path, _item(drawn, k)))
 
     def wait(self) -> list[Path]:
         """Save every figure handed so far, in order; their paths, or the first drawing's error.
 
         The PNG files are written here, atomically: a drawing process ended
-        half way leaves nothing behind. After an error the figures after it are
-        dropped, not saved by a later call.
+        half way leaves nothing behind.
         """
-        drawn, self._drawn = self._drawn, []  # after an error, the figures left are dropped
         saved = []
-        for path, future in drawn:
+        for path, future in self._drawn:
             try:
                 png = future.result()
             except Exception as error:
                 error.add_note(f"while drawing {path.name}")
                 raise
             saved.append(atomic_write_bytes(path, png))
+        self._drawn.clear()
         return saved
 
     def __exit__(
@@ -169,19 +127,7 @@ def _sigint_held() -> Iterator[None]:
 
 
 def _nothing() -> None:
-    """A job that starts the pool's process (which imports the figure modules).
-
-    It also marks the process as the drawing process, which may fork copies of
-    itself to draw figures side by side (:func:`experiments.forking.allow`).
-    """
-    global _IN_DRAWING_PROCESS
-    _IN_DRAWING_PROCESS = True
-    forking.allow()
-
-
-def _copies_forked() -> int:
-    """A job: how many copies the drawing process has forked (for the tests)."""
-    return forking.copies_forked()
+    """A job that starts the pool's process (which imports the figure modules)."""
 
 
 def _png(figure: str, args: tuple, kwargs: dict[str, Any]) -> bytes:
@@ -189,31 +135,3 @@ def _png(figure: str, args: tuple, kwargs: dict[str, Any]) -> bytes:
     from experiments import figures
 
     return figures.png_bytes(getattr(figures, figure)(*args, **kwargs))
-
-
-def _pngs(jobs: list[Job]) -> list[bytes | BaseException]:
-    """The PNGs of ``jobs`` (those of :func:`_png`), an error where a figure fails.
-
-    Drawn side by side in the drawing process (:func:`experiments.forking.side_by_side`);
-    in this process (one core, or a pool's worker) one after the other.
-    """
-    return forking.side_by_side(_png, jobs, elsewhere=_IN_DRAWING_PROCESS)
-
-
-def _item(drawn: Future, k: int) -> Future[bytes]:
-    """A future of entry ``k`` of ``drawn`` (a :func:`_pngs` job): its PNG, or its error."""
-    item: Future[bytes] = Future()
-
-    def settle(done: Future) -> None:
-        if done.cancelled():  # the pool was abandoned before it began
-            item.cancel()
-            return
-        error = done.exception()
-        entry = error if error is not None else done.result()[k]
-        if isinstance(entry, BaseException):
-            item.set_exception(entry)
-        else:
-            item.set_result(entry)
-
-    drawn.add_done_callback(settle)
-    return item

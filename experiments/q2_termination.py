@@ -151,26 +151,25 @@ def _figures(
     latest = scenario.reachable_time()
     window = (max(0.0, found.time - 15.0 / scenario.head_speed), latest)
     after = np.linspace(found.time, latest, 300)
-    with drawing.together():  # side by side, as the block ends: only the tables are left to write
-        drawing.draw(
-            "gap_history_figure",
-            out / "q2_gap.png",
-            np.asarray(history.history_times),
-            np.asarray(history.history_min_gap),
-            [(found.time, f"first contact {found.time:.4f} s, benches {i} & {j}")],
-            "Smallest gap between non-adjacent benches (certified part)",
-            window=window,
-            after=(after, smallest_gaps(motion, dragon, after)),
-        )
-        times, gaps = _pair_gaps(found, motion, dragon, latest)
-        drawing.draw(
-            "pair_gaps_figure",
-            out / "q2_pairs.png",
-            times,
-            gaps,
-            found.time,
-            f"Bench {i} against the benches of the next turn; first contact {found.time:.4f} s",
-        )
+    drawing.draw(
+        "gap_history_figure",
+        out / "q2_gap.png",
+        np.asarray(history.history_times),
+        np.asarray(history.history_min_gap),
+        [(found.time, f"first contact {found.time:.4f} s, benches {i} & {j}")],
+        "Smallest gap between non-adjacent benches (certified part)",
+        window=window,
+        after=(after, smallest_gaps(motion, dragon, after)),
+    )
+    times, gaps = _pair_gaps(found, motion, dragon, latest)
+    drawing.draw(
+        "pair_gaps_figure",
+        out / "q2_pairs.png",
+        times,
+        gaps,
+        found.time,
+        f"Bench {i} against the benches of the next turn; first contact {found.time:.4f} s",
+    )
 
 
 def _pair_gaps(

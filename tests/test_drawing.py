@@ -3,13 +3,9 @@ and figures with fixed margins keep every label inside."""
 
 from __future__ import annotations
 
-import contextlib
-import os
 import signal
-import sys
 import threading
 import time
-import traceback
 from pathlib import Path
 
 import numpy as np
@@ -41,33 +37,14 @@ FIGURES = {
 two_cores = pytest.mark.skipif(SIDE_BY_SIDE < 2, reason="one core: everything is drawn here")
 
 
-def _hand_out(side: SideDrawing, out: Path, together: bool = False) -> None:
-    with side.together() if together else contextlib.nullcontext():
-        for name, (figure, args, kwargs) in FIGURES.items():
-            side.draw(figure, out / name, *args, **kwargs)
+def _hand_out(side: SideDrawing, out: Path) -> None:
+    for name, (figure, args, kwargs) in FIGURES.items():
+        side.draw(figure, out / name, *args, **kwargs)
 
 
-@pytest.fixture
-def alarm():
-    """A test that waits on forked copies fails after a minute instead of hanging the run."""
-
-    def expired(signum, frame):
-        raise TimeoutError("the figures were not drawn within 60 s")
-
-    before = signal.signal(signal.SIGALRM, expired)
-    signal.alarm(60)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, before)
-
-
-@pytest.mark.parametrize("together", [False, True], ids=["one by one", "together"])
 @pytest.mark.parametrize("beside", [False, pytest.param(True, marks=two_cores)])
-def test_figures_drawn_anywhere_are_the_bytes_save_figure_writes_here(
-    tmp_path, beside, together, alarm
-):
-    """Another process (with copies of it side by side, on Linux) or this one: each file is
-    the PNG of the figure saved in this process."""
+def test_figures_drawn_anywhere_are_the_bytes_save_figure_writes_here(tmp_path, beside):
+    """Another process or this one: each file is the PNG of the figure saved in this process."""
     here = tmp_path / "here"
     here.mkdir()
     for name, (figure, args, kwargs) in FIGURES.items():
@@ -76,11 +53,7 @@ def test_figures_drawn_anywhere_are_the_bytes_save_figure_writes_here(
     out.mkdir()
     with SideDrawing(beside) as side:
         assert isinstance(side._pool, InProcess) is not beside
-        _hand_out(side, out, together)
-        if beside:  # the pool's one process takes its jobs in turn: this one after the figures
-            copies = side._pool.submit(drawing._copies_forked).result()
-            forks = together and sys.platform.startswith("linux")
-            assert copies == (len(FIGURES) - 1 if forks else 0)
+        _hand_out(side, out)
     assert sorted(p.name for p in out.iterdir()) == sorted(FIGURES)
     for name in FIGURES:
         assert (out / name).read_bytes() == (here / name).read_bytes(), name
@@ -98,115 +71,6 @@ def test_a_failed_drawing_raises_its_error_naming_the_file_and_writes_nothing_af
     with pytest.raises(AttributeError, match="no_such_figure"), here as side:
         side.draw("no_such_figure", tmp_path / "none.png")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["good.png"]
-
-
-@pytest.mark.parametrize("beside", [False, pytest.param(True, marks=two_cores)])
-def test_a_failed_drawing_among_figures_drawn_together_raises_for_its_own_file(
-    tmp_path, beside, alarm
-):
-    """Drawn side by side, the errors still come in the order handed over: the files before
-    the failed one are written, it and those after it (another figure) are not. The error
-    carries the traceback of where it was raised (``figures.py``), from any process."""
-    figure, args, kwargs = FIGURES["pairs.png"]
-    other, other_args, other_kwargs = FIGURES["gap.png"]
-    raised = pytest.raises(ValueError, match="same first dimension")
-    with raised as caught, SideDrawing(beside) as side, side.together():
-        side.draw(figure, tmp_path / "good.png", *args, **kwargs)
-        side.draw(figure, tmp_path / "bad.png", TIMES[:5], GAPS, 4.0, "bad")
-        side.draw(other, tmp_path / "after.png", *other_args, **other_kwargs)
-    assert "while drawing bad.png" in caught.value.__notes__
-    trace = "".join(traceback.format_exception(caught.value))
-    assert "figures.py" in trace and "pair_gaps_figure" in trace
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["good.png"]
-
-
-def test_an_error_caught_in_the_block_drops_the_figures_after_it(tmp_path):
-    """``wait`` raises the first drawing's error once: leaving the block afterwards neither
-    raises it again nor saves the figures after the failed one."""
-    figure, args, kwargs = FIGURES["pairs.png"]
-    with SideDrawing(beside=False) as side:
-        side.draw(figure, tmp_path / "good.png", *args, **kwargs)
-        side.draw(figure, tmp_path / "bad.png", TIMES[:5], GAPS, 4.0, "bad")
-        side.draw(figure, tmp_path / "after.png", *args, **kwargs)
-        with pytest.raises(ValueError, match="same first dimension") as caught:
-            side.wait()
-        assert caught.value.__notes__.count("while drawing bad.png") == 1
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["good.png"]
-
-
-def test_figures_handed_over_together_wait_for_the_end_of_the_block(tmp_path):
-    """Nothing is drawn before the block ends, and nothing at all if it ends by an error;
-    blocks do not nest."""
-    figure, args, kwargs = FIGURES["pairs.png"]
-    side = SideDrawing(beside=False)
-    with side:
-        with pytest.raises(RuntimeError, match="the data failed"), side.together():
-            side.draw(figure, tmp_path / "dropped.png", *args, **kwargs)
-            raise RuntimeError("the data failed")
-        with side.together():
-            side.draw(figure, tmp_path / "kept.png", *args, **kwargs)
-            assert side._drawn == []  # not handed over yet
-            with pytest.raises(RuntimeError, match="do not nest"), side.together():
-                pass
-        assert [path.name for path, _ in side._drawn] == ["kept.png"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.png"]
-
-
-def _children(pid: int) -> list[int]:
-    path = Path(f"/proc/{pid}/task/{pid}/children")
-    return [int(child) for child in path.read_text().split()] if path.exists() else []
-
-
-def _running(pid: int) -> bool:
-    """Whether ``pid`` is a process that is not a zombie (an ended child not yet reaped)."""
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError):
-        return False
-    return state != "Z"
-
-
-@two_cores
-@pytest.mark.skipif(
-    not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists(),
-    reason="no /proc/<pid>/task/<tid>/children",
-)
-def test_the_copies_drawing_side_by_side_end_with_the_drawing_process(tmp_path, alarm):
-    """An error in the ``with`` block ends the drawing process at once, and Linux ends the
-    copy it forked for the figure drawn beside it; no file is written.
-
-    That figure (200,000 benches) takes the copy over 7 s to draw. Left to finish
-    it, the copy would also hold the pool's pipes open and keep the ``with`` block
-    from ending for ``MANAGER_JOIN_TIMEOUT`` (5 s); both are over within the 2 s
-    allowed here.
-    """
-    k = np.arange(200_000) * 2e-5
-    many = CORNERS[:1] + k[:, None, None]
-    figure, args, kwargs = FIGURES["contact.png"]
-    with pytest.raises(RuntimeError, match="the task failed"), SideDrawing() as side:
-        (process,) = side._pool._processes.values()
-        with side.together():
-            side.draw(figure, tmp_path / "first.png", *args, **kwargs)
-            side.draw(
-                figure,
-                tmp_path / "beside.png",
-                many[:, 0, 0],
-                many[:, 0, 1],
-                many,
-                *args[3:],
-                **kwargs,
-            )
-        deadline = time.monotonic() + 20.0
-        while not (copies := _children(process.pid)) and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert len(copies) == 1, "the drawing process forked no copy"
-        deadline = time.monotonic() + 2.0
-        raise RuntimeError("the task failed")
-    while any(_running(pid) for pid in (process.pid, *copies)) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not _running(process.pid)
-    assert not any(_running(pid) for pid in copies), "the copy outlived the drawing process"
-    assert list(tmp_path.iterdir()) == []
 
 
 @two_cores
