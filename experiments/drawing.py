@@ -74,17 +74,19 @@ class SideDrawing:
         """Save every figure handed so far, in order; their paths, or the first drawing's error.
 
         The PNG files are written here, atomically: a drawing process ended
-        half way leaves nothing behind.
+        half way leaves nothing behind. After an error the figures after it are
+        dropped: a later call (or the end of the block) neither saves them nor
+        raises the error again.
         """
+        drawn, self._drawn = self._drawn, []  # after an error, the figures left are dropped
         saved = []
-        for path, future in self._drawn:
+        for path, future in drawn:
             try:
                 png = future.result()
             except Exception as error:
                 error.add_note(f"while drawing {path.name}")
                 raise
             saved.append(atomic_write_bytes(path, png))
-        self._drawn.clear()
         return saved
 
     def __exit__(

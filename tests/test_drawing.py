@@ -73,6 +73,20 @@ def test_a_failed_drawing_raises_its_error_naming_the_file_and_writes_nothing_af
     assert sorted(p.name for p in tmp_path.iterdir()) == ["good.png"]
 
 
+def test_an_error_caught_in_the_block_drops_the_figures_after_it(tmp_path):
+    """``wait`` raises the first drawing's error once: leaving the block afterwards neither
+    raises it again nor saves the figures after the failed one."""
+    figure, args, kwargs = FIGURES["pairs.png"]
+    with SideDrawing(beside=False) as side:
+        side.draw(figure, tmp_path / "good.png", *args, **kwargs)
+        side.draw(figure, tmp_path / "bad.png", TIMES[:5], GAPS, 4.0, "bad")
+        side.draw(figure, tmp_path / "after.png", *args, **kwargs)
+        with pytest.raises(ValueError, match="same first dimension") as caught:
+            side.wait()
+        assert caught.value.__notes__.count("while drawing bad.png") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["good.png"]
+
+
 @two_cores
 def test_an_error_in_the_block_ends_the_drawing_process_at_once_and_writes_nothing(tmp_path):
     with pytest.raises(RuntimeError, match="the task failed"), SideDrawing() as side:
