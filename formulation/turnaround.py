@@ -81,6 +81,10 @@ from formulation.validation import require_positive
 
 SPIRAL_NEWTON_STEPS = 3
 """Unrolled Newton steps of :func:`spiral_polar_angle` (machine precision, see there)."""
+SPIRAL_SERIES_ORDER = 4
+"""Derivatives of :func:`spiral_polar_angle` that its series about a given root keeps exact:
+the design's Hessian of a peak's acceleration rows differentiates the path point four
+times (``formulation.turnaround_design``)."""
 MIN_ENTRY_THETA = 2.0
 """Smallest entry polar angle (rad) for :class:`TurnaroundPath`: every spiral point of
 the path has theta >= the entry's, and from 2 rad on :func:`spiral_polar_angle` is
@@ -348,7 +352,7 @@ def s_curve_length(pitch: float, radius: float, entry_theta: float | None = None
     return 2 * b * math.hypot(1.0, theta) * math.atan(theta)
 
 
-def spiral_polar_angle(s: Expr, b: Expr) -> Expr:
+def spiral_polar_angle(s: Expr, b: Expr, root: Expr | None = None) -> Expr:
     """Polar angle theta with s(theta) = s on the spiral r = b theta, as an expression.
 
     With g = 2 s / b the equation reads G(theta) = theta sqrt(1 + theta^2) + asinh theta
@@ -363,13 +367,49 @@ def spiral_polar_angle(s: Expr, b: Expr) -> Expr:
     inversion runs for every handle in every function and Jacobian evaluation of
     the NLP, and ten times per handle in the initial guess.) The tests check the
     round trip theta -> s -> theta.
+
+    ``root``, if given, is theta's value at the point of evaluation, computed
+    apart from the expression that is differentiated: a symbol of its own, which
+    the caller fills with the value of this function without ``root``
+    (``formulation.turnaround_design`` does so for the design's derivatives).
+    The angle is then the inverse's Taylor polynomial about it
+    (:func:`_inverse_series`): the same value to rounding, and the same
+    derivatives up to order :data:`SPIRAL_SERIES_ORDER`, which CasADi derives
+    from a few products instead of through the Newton steps.
     """
     g = 2 * s / b
+    if root is not None:
+        return _inverse_series(g, root)
     theta = ca.fmin(g / 2, ca.sqrt(ca.fmax(g - 0.5 - ca.log(2 * ca.sqrt(g)), 0)))
     for _ in range(SPIRAL_NEWTON_STEPS):
-        root = ca.sqrt(1 + theta**2)
-        theta = theta - (theta * root + ca.asinh(theta) - g) / (2 * root)
+        q = ca.sqrt(1 + theta**2)
+        theta = theta - (theta * q + ca.asinh(theta) - g) / (2 * q)
     return theta
+
+
+def _inverse_series(g: Expr, root: Expr) -> Expr:
+    """theta(g) as the Taylor polynomial of G's inverse about ``root``, to the fourth power.
+
+    Write H = G / 2 (H' = Q = sqrt(1 + theta^2)) and h = g / 2. About ``root``, H has
+    the Taylor coefficients A1 = Q, A2 = theta / (2 Q), A3 = 1 / (6 Q^3) and
+    A4 = -theta / (8 Q^5), so with y = h - H(root) the reverted series is
+    x = c - (A2 / A1) c^2 + (2 A2^2 - A1 A3) c^3 / A1^2
+    + (5 A1 A2 A3 - A1^2 A4 - 5 A2^3) c^4 / A1^3 + O(c^5), c = y / A1, and
+    theta = root + x. Where ``root`` is the root, y is zero to rounding, and the
+    derivatives of theta with respect to g up to the fourth are the inverse
+    function's. The tests compare them with the closed forms of the implicit
+    function theorem and with the derivatives through the Newton steps.
+    """
+    q = ca.sqrt(1 + root**2)
+    a1, a2, a3, a4 = q, root / (2 * q), 1 / (6 * q**3), -root / (8 * q**5)
+    y = (g - root * q - ca.asinh(root)) / 2
+    c = y / a1
+    terms = (
+        -a2 / a1,
+        (2 * a2**2 - a1 * a3) / a1**2,
+        (5 * a1 * a2 * a3 - a1**2 * a4 - 5 * a2**3) / a1**3,
+    )
+    return root + c * (1 + c * (terms[0] + c * (terms[1] + c * terms[2])))
 
 
 def _arc_point(arc: Expr, fraction: Expr) -> tuple[Expr, Expr]:
@@ -410,22 +450,17 @@ class TurnaroundPath:
     def min_parameter(self) -> float:
         return -math.inf
 
-    def point(self, u: Expr, q: Expr) -> tuple[Expr, Expr]:
-        pitch, theta_entry, theta_exit = q[0], q[1], q[2 + 2 * _ARC_FIELDS]
+    def point(self, u: Expr, q: Expr, roots: Expr | None = None) -> tuple[Expr, Expr]:
+        """The path's point at ``u``; ``roots``: the spiral angles' values there, for
+        derivatives (:meth:`spiral_angles`, :func:`spiral_polar_angle`)."""
         arc1, arc2 = q[2 : 2 + _ARC_FIELDS], q[2 + _ARC_FIELDS : 2 + 2 * _ARC_FIELDS]
         length1 = arc1[2] * ca.fabs(arc1[4])
         length = length1 + arc2[2] * ca.fabs(arc2[4])
         inward, first = u >= 0, u >= -length1
         on_spiral = ca.logic_or(inward, u < -length)
         # One spiral and one arc per handle: the pieces are chosen before the work is done.
-        # The spirals' arc length is floored half way to the centre, not at the joint: a
-        # floor active at the joint would halve the derivative there.
-        s_joint = ca.if_else(
-            inward, _SPIRAL.arc_length(theta_entry, pitch), _SPIRAL.arc_length(theta_exit, pitch)
-        )
-        beyond = ca.fmax(ca.if_else(inward, u, -u - length), -s_joint / 2)
-        theta = spiral_polar_angle(s_joint + beyond, pitch / (2 * math.pi))
-        x_spiral, y_spiral = _SPIRAL.point(theta, pitch)
+        theta = _spiral_theta(u, q, inward, length, roots)
+        x_spiral, y_spiral = _SPIRAL.point(theta, q[0])
         side = ca.if_else(inward, 1, -1)  # the out-spiral is the in-spiral reflected
         arc = [ca.if_else(first, arc1[i], arc2[i]) for i in range(_ARC_FIELDS)]
         along = ca.if_else(first, -u, -u - length1) / (arc[2] * ca.fabs(arc[4]))
@@ -437,3 +472,27 @@ class TurnaroundPath:
 
     def arc_length(self, u: Expr, q: Expr) -> Expr:
         return u
+
+    def spiral_angles(self, u: Expr, q: Expr, roots: Expr | None = None) -> Expr:
+        """Polar angle of the spiral point (in or out) that :meth:`point` evaluates at ``u``.
+
+        On the arcs too: :meth:`point` evaluates a spiral point for every ``u`` and
+        picks one.
+        """
+        arc1, arc2 = q[2 : 2 + _ARC_FIELDS], q[2 + _ARC_FIELDS : 2 + 2 * _ARC_FIELDS]
+        length = arc1[2] * ca.fabs(arc1[4]) + arc2[2] * ca.fabs(arc2[4])
+        return _spiral_theta(u, q, u >= 0, length, roots)
+
+
+def _spiral_theta(u: Expr, q: Expr, inward: Expr, length: Expr, roots: Expr | None) -> Expr:
+    """:meth:`TurnaroundPath.spiral_angles`, given ``inward`` (u >= 0) and the S-curve's length.
+
+    The spirals' arc length is floored half way to the centre, not at the joint: a
+    floor active at the joint would halve the derivative there.
+    """
+    pitch, theta_entry, theta_exit = q[0], q[1], q[2 + 2 * _ARC_FIELDS]
+    s_joint = ca.if_else(
+        inward, _SPIRAL.arc_length(theta_entry, pitch), _SPIRAL.arc_length(theta_exit, pitch)
+    )
+    beyond = ca.fmax(ca.if_else(inward, u, -u - length), -s_joint / 2)
+    return spiral_polar_angle(s_joint + beyond, pitch / (2 * math.pi), roots)

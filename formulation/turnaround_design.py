@@ -48,7 +48,7 @@ import numpy as np
 
 from formulation.benches import bench_corners, separation
 from formulation.biarc import biarc_constants, sweep
-from formulation.chain import chain_function
+from formulation.chain import SliceLayout, chain_function, chain_residual
 from formulation.dragon import Dragon, prefix_dragon
 from formulation.turnaround import MIN_ENTRY_THETA, TurnaroundPath
 
@@ -222,17 +222,18 @@ class DesignNLP:
         hessian = rest_hessian(xs, ps, lam_fs, lam_gs)
         for block in peaks:
             sub = prefix_dragon(self.dragon, block.n_handles - 1)
-            block_jacobian, block_hessian = _kinematics_derivatives(
+            block_roots, block_jacobian, block_hessian = _kinematics_derivatives(
                 self.pitch, self.radius, sub, block.smooth
             )
             rows = block.kinematic_rows()
             # d, then the block's variables: increasing in x, so an upper triangle maps to one.
             index = [0, 1, 2, *range(block.start, block.start + block.size())]
             columns = _placement(n_x, index)
+            roots = block_roots(xs[index])
             jacobian += ca.mtimes(
-                ca.mtimes(_placement(n_g, rows), block_jacobian(xs[index])), columns.T
+                ca.mtimes(_placement(n_g, rows), block_jacobian(xs[index], roots)), columns.T
             )
-            local = block_hessian(xs[index], lam_gs[rows])
+            local = block_hessian(xs[index], lam_gs[rows], roots)
             hessian += ca.mtimes(ca.mtimes(columns, local), columns.T)
         return {
             "jac_g": ca.Function("design_jac_g", [xs, ps], [values, jacobian]),
@@ -253,12 +254,17 @@ class DesignNLP:
         return values
 
 
-def _kinematics(template: TurnaroundPath, dragon: Dragon, q: ca.SX):
-    """Symbols u, w, a, t and rows chain, J_u w + J_t, J_u a + (dJ_u w / du) w for ``dragon``."""
-    chain, _ = chain_function(template, dragon)
+def _kinematics(template: TurnaroundPath, dragon: Dragon, q: ca.SX, roots: ca.SX | None = None):
+    """Symbols u, w, a, t and rows chain, J_u w + J_t, J_u a + (dJ_u w / du) w for ``dragon``.
+
+    ``roots``: the handles' spiral angles as symbols of their own, for the rows'
+    derivatives (:meth:`TurnaroundPath.point`).
+    """
     n = dragon.n_handles
     u, w, a, t = ca.SX.sym("u", n), ca.SX.sym("w", n), ca.SX.sym("a", n), ca.SX.sym("t")
-    g = chain(u, t, ca.vertcat(q, 1.0, 0.0))
+    layout = SliceLayout(n_path_params=len(template.params))
+    points = template.point(u, q, roots)
+    g = chain_residual(template, dragon, u, t, ca.vertcat(q, 1.0, 0.0), layout, points)
     rate = ca.jtimes(g, u, w) + ca.jacobian(g, t)
     accel = ca.jtimes(g, u, a) + ca.jtimes(ca.jtimes(g, u, w), u, w)
     return u, w, a, t, g, rate, accel
@@ -273,24 +279,35 @@ def _placement(size: int, index) -> ca.DM:
 @functools.lru_cache(maxsize=64)
 def _kinematics_derivatives(
     pitch: float, radius: float, dragon: Dragon, smooth: bool
-) -> tuple[ca.Function, ca.Function]:
-    """``y -> d rows / dy`` and ``(y, lam) -> triu(d2 (lam . rows) / dy2)`` of one peak block.
+) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """``y -> roots``, ``(y, roots) -> d rows / dy`` and
+    ``(y, lam, roots) -> triu(d2 (lam . rows) / dy2)`` of one peak block.
 
     y = [d; u; w; (a); t], and the rows are the block's chain, rate and
     (``smooth``) acceleration rows, as :func:`turnaround_design_nlp` writes them
-    for the sub-dragon ``dragon``.
+    for the sub-dragon ``dragon``. ``roots`` are the spiral angles at the handles
+    (:meth:`TurnaroundPath.spiral_angles`): given them, the derivatives go through
+    the spiral inversion's series about them, not its Newton steps (the acceleration
+    rows' Hessian is a fourth derivative of the path:
+    ``formulation.turnaround.SPIRAL_SERIES_ORDER``). With 8 benches the Hessian
+    then has 77,000 instructions instead of 199,000, the Jacobian 24,000 instead of
+    56,000.
     """
     from formulation.turnaround import s_curve
 
     d = ca.SX.sym("d", 3)
     template = TurnaroundPath(s_curve(pitch, radius, 1.0))
-    u, w, a, t, g, rate, accel = _kinematics(template, dragon, design_path_constants(pitch, d))
+    q = design_path_constants(pitch, d)
+    roots = ca.SX.sym("roots", dragon.n_handles)
+    u, w, a, t, g, rate, accel = _kinematics(template, dragon, q, roots)
     rows = ca.vertcat(g, rate, accel) if smooth else ca.vertcat(g, rate)
     y = ca.vertcat(d, u, w, a, t) if smooth else ca.vertcat(d, u, w, t)
     lam = ca.SX.sym("lam", rows.numel())
+    hessian = ca.triu(ca.hessian(ca.dot(lam, rows), y)[0])
     return (
-        ca.Function("kinematics_jacobian", [y], [ca.jacobian(rows, y)]),
-        ca.Function("kinematics_hessian", [y, lam], [ca.triu(ca.hessian(ca.dot(lam, rows), y)[0])]),
+        ca.Function("kinematics_roots", [y], [template.spiral_angles(u, q)]),
+        ca.Function("kinematics_jacobian", [y, roots], [ca.jacobian(rows, y)]),
+        ca.Function("kinematics_hessian", [y, lam, roots], [hessian]),
     )
 
 

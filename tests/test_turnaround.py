@@ -339,6 +339,34 @@ def test_spiral_inversion_reaches_machine_precision():
         assert np.max(np.abs(back - theta) / theta) <= 1e-15
 
 
+@pytest.mark.parametrize("theta", [1.3, MIN_ENTRY_THETA, 10.0, 40.0, 2e4])
+def test_the_series_about_a_root_has_the_inverse_functions_derivatives(theta):
+    """Given theta as its root, the inversion's value and its first four derivatives in s.
+
+    By the implicit function theorem, with s'(theta) = b Q and Q = sqrt(1 + theta^2):
+    theta' = 1 / (b Q), theta'' = -theta / (b^2 Q^4), theta''' = (3 theta^2 - 1) / (b^3 Q^7)
+    and theta'''' = theta (13 - 15 theta^2) / (b^4 Q^10) (each the last one's derivative in
+    theta, over b Q). 1.3 rad is below the entry's floor, where a spiral point is evaluated
+    only to be discarded. From 10 rad on the Newton steps' derivatives agree as well.
+    """
+    b = 1.7 / (2 * math.pi)
+    q = math.sqrt(1 + theta**2)
+    s = b / 2 * (theta * q + math.asinh(theta))
+    closed = [theta, 1 / (b * q), -theta / (b**2 * q**4), (3 * theta**2 - 1) / (b**3 * q**7)]
+    closed.append(theta * (13 - 15 * theta**2) / (b**4 * q**10))
+    arc, root = ca.SX.sym("s"), ca.SX.sym("root")
+    angles = [spiral_polar_angle(arc, b, root)]
+    if theta >= 10.0:  # nearer the centre Newton's steps leave 4e-12 in the fourth (at 2 rad)
+        angles.append(spiral_polar_angle(arc, b))
+    for angle in angles:
+        derivatives = [angle]
+        for _ in range(4):
+            derivatives.append(ca.jacobian(derivatives[-1], arc))
+        values = ca.Function("derivatives", [arc, root], derivatives)(s, theta)
+        relative = [abs(float(v) - c) / abs(c) for v, c in zip(values, closed, strict=True)]
+        assert max(relative) <= 2e-15, relative
+
+
 # --- the motion ----------------------------------------------------------------------------
 
 
