@@ -426,7 +426,8 @@ class TurnaroundPath:
     (module docstring). ``point`` evaluates one spiral point (in or out) and
     one arc point (first or second) and picks one with ``if_else``. Both are
     finite and smooth for every u (an arc is a whole circle; the spiral's arc
-    length is floored at half the entry's, keeping its polar angle positive),
+    length is floored at half the joint's, the entry's or the exit's, keeping its polar
+    angle positive),
     so neither the point nor its CasADi derivatives can pick up a NaN from the
     unused one. Position and tangent are continuous at the joints; the
     curvature jumps there. The spiral inversion is exact to rounding for entry
@@ -454,8 +455,7 @@ class TurnaroundPath:
         """The path's point at ``u``; ``roots``: the spiral angles' values there, for
         derivatives (:meth:`spiral_angles`, :func:`spiral_polar_angle`)."""
         arc1, arc2 = q[2 : 2 + _ARC_FIELDS], q[2 + _ARC_FIELDS : 2 + 2 * _ARC_FIELDS]
-        length1 = arc1[2] * ca.fabs(arc1[4])
-        length = length1 + arc2[2] * ca.fabs(arc2[4])
+        length1, length = _arc_lengths(q)
         inward, first = u >= 0, u >= -length1
         on_spiral = ca.logic_or(inward, u < -length)
         # One spiral and one arc per handle: the pieces are chosen before the work is done.
@@ -473,15 +473,20 @@ class TurnaroundPath:
     def arc_length(self, u: Expr, q: Expr) -> Expr:
         return u
 
-    def spiral_angles(self, u: Expr, q: Expr, roots: Expr | None = None) -> Expr:
+    def spiral_angles(self, u: Expr, q: Expr) -> Expr:
         """Polar angle of the spiral point (in or out) that :meth:`point` evaluates at ``u``.
 
         On the arcs too: :meth:`point` evaluates a spiral point for every ``u`` and
         picks one.
         """
-        arc1, arc2 = q[2 : 2 + _ARC_FIELDS], q[2 + _ARC_FIELDS : 2 + 2 * _ARC_FIELDS]
-        length = arc1[2] * ca.fabs(arc1[4]) + arc2[2] * ca.fabs(arc2[4])
-        return _spiral_theta(u, q, u >= 0, length, roots)
+        return _spiral_theta(u, q, u >= 0, _arc_lengths(q)[1], None)
+
+
+def _arc_lengths(q: Expr) -> tuple[Expr, Expr]:
+    """Lengths of arc 1 and of the whole S-curve, from the path constants ``q``."""
+    arc1, arc2 = q[2 : 2 + _ARC_FIELDS], q[2 + _ARC_FIELDS : 2 + 2 * _ARC_FIELDS]
+    length1 = arc1[2] * ca.fabs(arc1[4])
+    return length1, length1 + arc2[2] * ca.fabs(arc2[4])
 
 
 def _spiral_theta(u: Expr, q: Expr, inward: Expr, length: Expr, roots: Expr | None) -> Expr:

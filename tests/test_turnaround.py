@@ -23,6 +23,7 @@ from formulation.dragon import Dragon
 from formulation.paths import path_function
 from formulation.turnaround import (
     MIN_ENTRY_THETA,
+    SPIRAL_SERIES_ORDER,
     TurnaroundPath,
     s_curve,
     s_curve_length,
@@ -360,7 +361,7 @@ def test_the_series_about_a_root_has_the_inverse_functions_derivatives(theta):
         angles.append(spiral_polar_angle(arc, b))
     for angle in angles:
         derivatives = [angle]
-        for _ in range(4):
+        for _ in range(SPIRAL_SERIES_ORDER):
             derivatives.append(ca.jacobian(derivatives[-1], arc))
         values = ca.Function("derivatives", [arc, root], derivatives)(s, theta)
         relative = [abs(float(v) - c) / abs(c) for v, c in zip(values, closed, strict=True)]

@@ -17,7 +17,7 @@ import pytest
 
 from formulation.biarc import biarc_constants_function
 from formulation.dragon import CONTEST_DRAGON
-from formulation.turnaround import TurnaroundPath, s_curve
+from formulation.turnaround import MIN_ENTRY_THETA, TurnaroundPath, s_curve
 from formulation.turnaround_design import prefix_dragon
 from solvers.independent import turnaround_reference as reference
 
@@ -401,20 +401,26 @@ def test_the_assembled_derivatives_are_casadis_of_the_whole_nlp(objective) -> No
     assembled = model.derivatives()
     whole = ca.nlpsol("whole", "ipopt", model.nlp, {"print_time": False})
     rng = np.random.default_rng(11)
+    pieces = set()  # which pieces the peak blocks' handles were on: in, arcs, out
     for name, derived in (("jac_g", "nlp_jac_g"), ("hess_lag", "nlp_hess_l")):
         mine, casadis = assembled[name], whole.get_function(derived)
         for k in range(mine.n_out()):
             assert mine.sparsity_out(k) == casadis.sparsity_out(k), (name, k)
         for _ in range(3):
-            x = rng.normal(size=model.n_x)
-            x[:3] = rng.uniform(10.0, THETA_MAX, 2).tolist() + [rng.uniform(0.5, 2.0)]
+            x = 5.0 * rng.normal(size=model.n_x)  # handles on every piece, out-spiral too
+            x[:3] = rng.uniform(MIN_ENTRY_THETA, THETA_MAX, 2).tolist() + [rng.uniform(0.5, 2.0)]
             args = [x, rng.uniform(0, 20, model.nlp["p"].numel())]
+            length = float(model.functions["length"](x[:3]))
+            for block in model.blocks[: len(peaks)]:
+                u = x[block.start : block.start + block.n_handles]
+                pieces |= set(np.where(u >= 0, "in", np.where(u < -length, "out", "arcs")))
             if name == "hess_lag":
                 args += [rng.uniform(0.5, 2.0), rng.normal(size=len(model.row_names))]
             for want, got in zip(casadis.call(args), mine.call(args), strict=True):
                 want, got = np.asarray(ca.densify(want)), np.asarray(ca.densify(got))
                 assert np.abs(want).max() > 1.0, name
                 assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max(), name
+    assert pieces == {"in", "arcs", "out"}, pieces
 
 
 def test_a_design_ending_a_rounding_step_beyond_its_bound_is_put_back_on_it() -> None:
