@@ -308,6 +308,35 @@ def test_threaded_slices_give_the_serial_numbers_bit_for_bit():
     assert threads_for(THREADED_SLICES - 1) == 1 and threads_for(THREADED_SLICES) == THREADS
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("kind", ["spiral", "turnaround"])
+def test_the_assembled_jacobian_is_casadis_of_the_mapped_nlp(kind, threads):
+    """The slices' Jacobians put on the diagonal, or CasADi's derivative of the whole mapped
+    NLP: the same sparsity and, at random points, the same values bit for bit."""
+    import casadi as ca
+
+    from formulation.trajectory import trajectory_nlp
+    from formulation.turnaround import TurnaroundPath, s_curve
+
+    path = ArchimedeanSpiral(0.55) if kind == "spiral" else TurnaroundPath(s_curve(1.7, 4.5, 2.0))
+    small, n_times = Dragon(n_benches=6), 5
+    model = trajectory_nlp(path, small, n_times, threads)
+    mine = model.derivatives()["jac_g"]
+    casadis = ca.nlpsol("whole", "ipopt", model.nlp, {"print_time": False}).get_function(
+        "nlp_jac_g"
+    )
+    assert mine.sparsity_out(1) == casadis.sparsity_out(1)
+    assert mine.sparsity_out(1).nnz() == n_times * (2 * small.n_handles - 1)  # bidiagonal
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        u = rng.uniform(-3.0, 40.0, model.n_handles * n_times)
+        p = model.parameters(rng.uniform(0, 10, n_times), path.params, 1.0, 30.0)
+        for want, got in zip(casadis(u, p), mine(u, p), strict=True):
+            want, got = np.asarray(ca.densify(want)), np.asarray(ca.densify(got))
+            assert np.abs(want).max() > 0.1
+            np.testing.assert_array_equal(got, want)
+
+
 def test_ctrl_c_while_ipopt_iterates_is_an_interrupt_not_a_failure():
     """A real SIGINT in the middle of Ipopt's iterations raises KeyboardInterrupt.
 

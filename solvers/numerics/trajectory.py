@@ -121,7 +121,9 @@ class TrajectorySolver:
         self.dragon = dragon
         self.threads = threads
         self.model = trajectory_nlp(path, dragon, n_times, self.threads)
-        self.problem = IpoptProblem(self.model.nlp, settings, "trajectory")
+        self.problem = IpoptProblem(
+            self.model.nlp, settings, "trajectory", self.model.derivatives()
+        )
         self.guess = self.guess_function(path, dragon)
         self._guess_map: ca.Function | None = None
         self._pattern: tuple[np.ndarray, np.ndarray] | None = None
