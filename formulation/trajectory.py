@@ -55,21 +55,19 @@ class TrajectoryNLP:
 
         Slice j's equations involve slice j's handles only, so dg/dx is block
         diagonal, and its blocks are :attr:`sensitivity`'s first output, side by
-        side. Both are stored column by column, so the nonzeros of the blocks side
-        by side are those of the block-diagonal matrix in the same order: dg/dx is
-        the same nonzeros with another sparsity, and no derivative is taken here.
-        CasADi's own derivation of the mapped NLP's Jacobian took 0.1-0.5 s per
-        solver (224 handles, 201-471 slices); this takes 0.01 s, and Ipopt
-        evaluates it on the map's threads.
+        side: every block has the sparsity of the slice's Jacobian. Stored column by
+        column, column c of block j holds the same nonzeros, in the same order, as
+        column j n + c of the block-diagonal matrix, whose rows are shifted by j n.
+        So dg/dx is the same nonzeros with the block-diagonal sparsity, and no
+        derivative is taken here. CasADi's own derivation of the mapped NLP's
+        Jacobian took 0.1-0.5 s per solver (224 handles, 201-471 slices); this
+        takes 0.01 s, and Ipopt evaluates it on the map's threads.
         """
         x, p, n = self.nlp["x"], self.nlp["p"], self.n_handles
         U, T, Q = ca.reshape(x, n, self.n_times), p[: self.n_times].T, p[self.n_times :]
         blocks, _ = self.sensitivity(U, T, Q)
-        block = self.sensitivity.sparsity_out(0)
-        one = ca.DM(block, 1.0)[:, :n].sparsity()
-        if block != ca.repmat(ca.DM(one, 1.0), 1, self.n_times).sparsity():
-            raise ValueError("the slices' Jacobians do not share one sparsity pattern")
-        jacobian = ca.MX(ca.diagcat(*[one] * self.n_times), blocks.nz[:])
+        block = chain_jacobian_function(self.chain).sparsity_out(0)
+        jacobian = ca.MX(ca.diagcat(*[block] * self.n_times), blocks.nz[:])
         return {"jac_g": ca.Function("trajectory_jac_g", [x, p], [self.nlp["g"], jacobian])}
 
     def parameters(

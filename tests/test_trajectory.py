@@ -308,18 +308,26 @@ def test_threaded_slices_give_the_serial_numbers_bit_for_bit():
     assert threads_for(THREADED_SLICES - 1) == 1 and threads_for(THREADED_SLICES) == THREADS
 
 
+@pytest.mark.parametrize("n_times", [1, 5])
 @pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("kind", ["spiral", "turnaround"])
-def test_the_assembled_jacobian_is_casadis_of_the_mapped_nlp(kind, threads):
+def test_the_assembled_jacobian_is_casadis_of_the_mapped_nlp(kind, threads, n_times):
     """The slices' Jacobians put on the diagonal, or CasADi's derivative of the whole mapped
-    NLP: the same sparsity and, at random points, the same values bit for bit."""
+    NLP: the same sparsity and, at random points, the same values bit for bit.
+
+    The shape constants come with p and differ from the built path's own.
+    """
     import casadi as ca
 
     from formulation.trajectory import trajectory_nlp
     from formulation.turnaround import TurnaroundPath, s_curve
 
-    path = ArchimedeanSpiral(0.55) if kind == "spiral" else TurnaroundPath(s_curve(1.7, 4.5, 2.0))
-    small, n_times = Dragon(n_benches=6), 5
+    if kind == "spiral":
+        path, shape = ArchimedeanSpiral(0.55), ArchimedeanSpiral(0.7).params
+    else:
+        path = TurnaroundPath(s_curve(1.7, 4.5, 2.0))
+        shape = s_curve(1.5, 4.0, 1.3).path_params()
+    small = Dragon(n_benches=6)
     model = trajectory_nlp(path, small, n_times, threads)
     mine = model.derivatives()["jac_g"]
     casadis = ca.nlpsol("whole", "ipopt", model.nlp, {"print_time": False}).get_function(
@@ -330,7 +338,7 @@ def test_the_assembled_jacobian_is_casadis_of_the_mapped_nlp(kind, threads):
     rng = np.random.default_rng(5)
     for _ in range(3):
         u = rng.uniform(-3.0, 40.0, model.n_handles * n_times)
-        p = model.parameters(rng.uniform(0, 10, n_times), path.params, 1.0, 30.0)
+        p = model.parameters(rng.uniform(0, 10, n_times), shape, 1.0, 30.0)
         for want, got in zip(casadis(u, p), mine(u, p), strict=True):
             want, got = np.asarray(ca.densify(want)), np.asarray(ca.densify(got))
             assert np.abs(want).max() > 0.1

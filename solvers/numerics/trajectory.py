@@ -53,9 +53,9 @@ def threads_for(n_times: int) -> int:
     """Threads for a model of ``n_times`` costly slices: :data:`THREADS` from
     :data:`THREADED_SLICES` slices on, else 1.
 
-    Measured on two cores (``python -m experiments.benchmark --only NLP``): the
-    turnaround's 201 slices build and solve in 0.95 s instead of 1.19 s on two
-    threads, the spiral's 301 in 0.59 s instead of 0.51 s.
+    Measured on two cores (building a 224-handle solver and solving, medians of
+    three): the turnaround's 201 slices take 0.71 s on two threads instead of
+    0.94 s on one, the spiral's 301 slices 0.63 s instead of 0.56 s.
     """
     return THREADS if n_times >= THREADED_SLICES else 1
 

@@ -295,7 +295,7 @@ def converged_chain(
     :meth:`TurnaroundSolver.solve`'s checks: a start for an NLP that holds the
     chain equations itself (the shape NLP of
     :func:`solvers.tasks.shortest_turnaround.shortest_turnaround`), which need
-    not build a solver of one slice (0.25 s) for it.
+    not build a solver of one slice (0.15 s) for it.
 
     Raises
     ------
