@@ -563,7 +563,9 @@ def test_contest_irregular_design_is_inadmissible():
 @pytest.mark.slow
 @pytest.mark.parametrize("problem", ["shortest", "fastest"])
 def test_contest_grid(problem):
-    grid = dc.brute_force_grid(PITCH, RADIUS, CONTEST_DRAGON, 2.0, problem)
+    """In one process: a pool gives the same grid (``test_workers_do_not_change_the_grid``),
+    and beside the test suite's other worker it only adds CPU (28 instead of 24 s here)."""
+    grid = dc.brute_force_grid(PITCH, RADIUS, CONTEST_DRAGON, 2.0, problem, workers=1)
     assert grid.best is not None and grid.best_check is not None
     assert grid.best_check.feasible and (problem == "fastest" or grid.best_check.admissible)
     assert dc.no_better_than(grid, grid.objective(grid.best), 0.0)
