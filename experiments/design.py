@@ -341,7 +341,8 @@ def _optimality(
     common = (scenario.pitch, scenario.radius, scenario.dragon)
     bounds = _grid_bounds(scenario, settings)
     # workers=1: the design's own pool already runs B's and A's grids side by side, and
-    # ``--workers 1`` is one process (the grid's default pool would fork two more)
+    # ``--workers 1`` is one process. The grid's default pool would fork two more processes,
+    # from a worker that has CasADi loaded (which does not survive a fork safely: local_pool).
     grid = brute_force_grid(
         *common, limit_ratio=limit_ratio, problem=problem, bounds=bounds,
         levels=settings.grid_levels, workers=1,

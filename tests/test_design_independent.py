@@ -470,10 +470,11 @@ def test_grid_reports_progress_and_plain_json():
     json.dumps(grid.as_dict(), allow_nan=False)
 
 
-def test_workers_do_not_change_the_grid():
+@pytest.mark.parametrize("problem", ["shortest", "fastest"])
+def test_workers_do_not_change_the_grid(problem):
     arguments = {"coarse": 3, "refine": 3, "levels": 1, "step": 0.1}
-    alone = dc.brute_force_grid(PITCH, RADIUS, SMALL, 2.0, "shortest", workers=1, **arguments)
-    shared = dc.brute_force_grid(PITCH, RADIUS, SMALL, 2.0, "shortest", workers=2, **arguments)
+    alone = dc.brute_force_grid(PITCH, RADIUS, SMALL, 2.0, problem, workers=1, **arguments)
+    shared = dc.brute_force_grid(PITCH, RADIUS, SMALL, 2.0, problem, workers=2, **arguments)
     assert alone.points == shared.points and alone.best == shared.best
 
 

@@ -129,8 +129,8 @@ def test_a_design_space_without_admissible_curves_is_refused_and_nothing_is_writ
     from solvers.independent.design_check import check_design
 
     out = tmp_path / "design"
-    # one process: the loops refuse the same way in a pool (which would only add the start of
-    # two processes, 13 instead of 7 s of CPU here)
+    # one process: the refusal is made in this process from the loops' results, so a pool
+    # would only add the start of two processes (13 instead of 7 s of CPU here)
     args = ["design", "--n-benches", "5", "--workers", "1", "--quiet", "--out", str(out)]
     args += options
     assert main(args) == 2
@@ -218,9 +218,8 @@ def test_the_design_problem_must_be_named() -> None:
 def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
     """``bench-dragon design`` with 12 benches: files, and each claim checked independently.
 
-    In one process: the answers do not depend on the workers (the test above), and beside
-    the test suite's other worker a pool of two only adds their start and their builds
-    (52 instead of 43 s of CPU).
+    With the default two processes: the only test that runs B's and A's grids and
+    perturbation checks (``_optimality``) in the design's pool.
     """
     import json
 
@@ -228,7 +227,7 @@ def test_design_command_end_to_end_on_a_short_dragon(tmp_path) -> None:
 
     out = tmp_path / "design"
     args = ["design", "--n-benches", "12", "--pareto-points", "0", "--grid-levels", "1"]
-    args += ["--starts", "3", "--workers", "1"]
+    args += ["--starts", "3"]
     args += ["--quiet", "--out", str(out)]
     assert main(args) == 0
     for name in ("design.json", "design_curves.png", "design_pareto.png", "design_viewer.html"):
