@@ -15,6 +15,10 @@ from experiments.atomic import atomic_write_bytes  # noqa: E402
 
 DPI = 120
 """The resolution of every PNG figure (dots per inch)."""
+PNG_COMPRESSION = 1
+"""zlib level of every PNG (Pillow's default is 6). The image is the same, lossless; level 1
+writes Task 2's three figures in 0.35 instead of 0.47 s, and 8 % larger (508 against 469 kB).
+Task 2 waits for them at its end, so that time is on its critical path."""
 
 GAP_HISTORY_MARGINS = {"left": 0.088, "right": 0.97, "bottom": 0.14, "top": 0.91, "wspace": 0.2}
 """Margins of :func:`gap_history_figure` with its zoom (fractions of 12 x 4.2 in):
@@ -50,7 +54,7 @@ def png_bytes(fig: plt.Figure, dpi: int = DPI) -> bytes:
     """
     buffer = io.BytesIO()
     try:
-        fig.savefig(buffer, dpi=dpi, format="png")
+        fig.savefig(buffer, dpi=dpi, format="png", pil_kwargs={"compress_level": PNG_COMPRESSION})
     finally:
         plt.close(fig)
     return buffer.getvalue()

@@ -282,3 +282,19 @@ def test_q2_figures_with_fixed_margins_keep_every_label_inside(scale, window):
                     assert ax.bbox.y0 <= box.y0 and box.y1 <= ax.bbox.y1, text.get_text()
         finally:
             figures.plt.close(fig)
+
+
+def test_a_png_holds_the_figure_s_pixels_exactly(tmp_path):
+    """The fast zlib level (figures.PNG_COMPRESSION) loses nothing: the file decodes to the
+    figure's own rendering, pixel for pixel, as Pillow's default level does."""
+    import matplotlib.image
+
+    figure, args, kwargs = FIGURES["contact.png"]
+    fig = getattr(figures, figure)(*args, **kwargs)
+    fig.set_dpi(figures.DPI)  # the canvas renders at the PNG's resolution
+    fig.canvas.draw()
+    rendered = np.asarray(fig.canvas.buffer_rgba())
+    path = figures.save_figure(fig, tmp_path / "contact.png")
+    decoded = matplotlib.image.imread(path)  # floats in [0, 1]
+    assert decoded.shape == rendered.shape
+    assert np.array_equal(np.rint(decoded * 255).astype(np.uint8), rendered)
