@@ -194,27 +194,51 @@ def spiral_angle(pitch: float, s: np.ndarray) -> np.ndarray:
 def _spiral_angle(b: float, s: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
     """:func:`spiral_angle` for ``b = pitch / (2 pi)``, unchecked (the hot path of the chain).
 
-    Newton's method from sqrt(2 s / b), which over-estimates the root
-    (s(theta) >= b theta^2 / 2); s is increasing and convex, so the iterates
-    decrease monotonically and stop when they no longer do. Each step evaluates
-    sqrt(1 + theta^2) once, for s(theta) and for s'(theta) = b sqrt(1 + theta^2).
+    Newton's method on s(theta) = s, with 2 s / b = theta q + asinh(theta) and
+    q = sqrt(1 + theta^2); each step evaluates q once, for s(theta) and for
+    s'(theta) = b q. s is increasing and convex, so from any start > 0 the
+    first step lands at or above the root and the iterates then fall
+    monotonically to it.
 
-    ``near`` (NaN where unknown) is a polar angle close to the root, e.g. the
-    root at a nearby arc length: the start is then the smaller of it and
-    sqrt(2 s / b). From below the root the first step lands above it
-    (convexity), and from there the iterates fall monotonically as before; a
-    close start needs two or three steps instead of five.
+    The start: where sqrt(2 s / b) >= 2, the expansion for large theta,
+    theta^2 = 2 s / b - 1/2 - ln(2 theta) - 1 / (8 theta^2) + ..., with the
+    logarithm taken at sqrt(2 s / b) and corrected to first order; within 3e-5
+    of the root (relative) from theta = 5 on, so two steps reach rounding.
+    Nearer the centre the start is sqrt(2 s / b), which over-estimates the root
+    (s(theta) >= b theta^2 / 2), or ``near`` where that is smaller: ``near``
+    (NaN where unknown) is a polar angle close to the root, e.g. the root at a
+    nearby arc length.
+
+    The stop: once every step is at most 1e-8 theta, the iterate it gave is
+    converged to rounding. Newton's error after a step from theta_k is
+    e^2 s''/(2 s') with e <= |step| (the step is taken from above the root, or
+    from within 1e-8 theta below it), and s''/s' = theta / (1 + theta^2) <=
+    min(theta, 1 / theta), so the error left is at most 5e-17 theta.
     """
-    theta = np.sqrt(2 * s / b)
-    if near is not None:
-        theta = np.fmin(theta, near)  # fmin: a NaN of ``near`` keeps the usual start
+    u = 2 * s / b
+    theta = np.sqrt(u)
+    if theta.size and theta.min() >= 2.0:  # the chain's usual call: no masks
+        log = np.log(2 * theta)
+        theta = np.sqrt(u - 0.5 - log + (0.25 + log) / (2 * u))
+        # the iterates stay >= 1 (the start is within 1.5e-3 of the root), where
+        # ln(theta + q) is asinh(theta) to rounding, at half its cost
+        return _newton_spiral_angle(b, s, theta, lambda theta, q: np.log(theta + q))
+    large = theta >= 2.0
+    log = np.log(2 * np.maximum(theta, 1.0))  # used where theta >= 2 only
+    # where theta < 2 the value under the root is unused (and may be negative)
+    start = np.sqrt(np.where(large, u - 0.5 - log + (0.25 + log) / (2 * u), 1.0))
+    theta = np.where(large, start, theta if near is None else np.fmin(theta, near))
+    return _newton_spiral_angle(b, s, theta, lambda theta, q: np.arcsinh(theta))
+
+
+def _newton_spiral_angle(b: float, s: np.ndarray, theta: np.ndarray, asinh) -> np.ndarray:
+    """Newton's method of :func:`_spiral_angle` from ``theta``; ``asinh(theta, q)``."""
     for _ in range(_MAX_NEWTON):
         q = np.sqrt(1.0 + theta * theta)
-        step = (0.5 * b * (theta * q + np.arcsinh(theta)) - s) / (b * q)
+        step = (0.5 * b * (theta * q + asinh(theta, q)) - s) / (b * q)
         theta = theta - step
-        if (np.abs(step) <= 1e-15 * theta).all():
-            q = np.sqrt(1.0 + theta * theta)
-            return theta - (0.5 * b * (theta * q + np.arcsinh(theta)) - s) / (b * q)
+        if (np.abs(step) <= 1e-8 * theta).all():
+            return theta
     raise RuntimeError("spiral arc length inversion did not converge")
 
 
@@ -447,8 +471,9 @@ def _next_handle(
     ``(px, py)`` is p(u). Returns w and the sample (x, y, tx, ty) of the path at w,
     which the chain reuses as the next handle's front point. Newton's method starts
     at the point where the tracing stopped, from the residual already evaluated there.
-    Each evaluation starts the spirals' inversion from the polar angles of the one
-    before at the same entries (``theta``): they move by a tracing or Newton step.
+    Each evaluation hands the spirals' inversion the polar angles of the one before
+    at the same entries (``theta``): they move by a tracing or Newton step. (Only
+    near the centre, theta < 2, are they its start; elsewhere its own start is closer.)
     """
     bound = 2 / d + curve.max_curvature
     lo = u + d
