@@ -284,17 +284,27 @@ def test_q2_figures_with_fixed_margins_keep_every_label_inside(scale, window):
             figures.plt.close(fig)
 
 
-def test_a_png_holds_the_figure_s_pixels_exactly(tmp_path):
-    """The fast zlib level (figures.PNG_COMPRESSION) loses nothing: the file decodes to the
-    figure's own rendering, pixel for pixel, as Pillow's default level does."""
-    import matplotlib.image
+def test_a_png_holds_the_figure_s_pixels_exactly_at_the_fast_level(tmp_path):
+    """The fast zlib level (figures.PNG_COMPRESSION) reaches the file and loses nothing: the
+    file decodes to the figure's own rendering, pixel for pixel, and keeps matplotlib's
+    metadata."""
+    from PIL import Image
 
     figure, args, kwargs = FIGURES["contact.png"]
     fig = getattr(figures, figure)(*args, **kwargs)
-    fig.set_dpi(figures.DPI)  # the canvas renders at the PNG's resolution
-    fig.canvas.draw()
-    rendered = np.asarray(fig.canvas.buffer_rgba())
-    path = figures.save_figure(fig, tmp_path / "contact.png")
-    decoded = matplotlib.image.imread(path)  # floats in [0, 1]
-    assert decoded.shape == rendered.shape
-    assert np.array_equal(np.rint(decoded * 255).astype(np.uint8), rendered)
+    try:
+        fig.set_dpi(figures.DPI)  # the canvas renders at the PNG's resolution
+        fig.canvas.draw()
+        rendered = np.asarray(fig.canvas.buffer_rgba()).copy()
+        path = figures.save_figure(fig, tmp_path / "contact.png")
+    finally:
+        figures.plt.close(fig)  # save_figure closes it too; closing again does nothing
+    with Image.open(path) as image:
+        assert image.info["Software"].startswith("Matplotlib")
+        assert np.array_equal(np.asarray(image.convert("RGBA")), rendered)
+    data = path.read_bytes()
+    header = data[data.index(b"IDAT") + 4 :][:2]  # the image data's zlib header
+    # deflate with a 32 KiB window, and the level's class: 0 for 0-1, 1 for 2-5, 2 for 6
+    # (Pillow's default), 3 for 7-9
+    level_class = [0, 0, 1, 1, 1, 1, 2, 3, 3, 3][figures.PNG_COMPRESSION]
+    assert header[0] == 0x78 and header[1] >> 6 == level_class, header

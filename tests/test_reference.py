@@ -450,6 +450,18 @@ def test_spiral_angle_from_a_nearby_angle_is_the_same_root(turnaround_curve):
         np.testing.assert_allclose(arc_length(1.7, theta), s, rtol=4e-15, atol=0)
 
 
+def test_spiral_angle_away_from_the_centre_starts_from_its_expansion(turnaround_curve):
+    """Where sqrt(2 s / b) >= 2 everywhere the inversion ignores ``near`` (its start, the
+    large-angle expansion, is two Newton steps from the root): any ``near``, the same root."""
+    ref, _ = turnaround_curve
+    b = 1.7 / (2 * math.pi)
+    s = np.geomspace(2 * b * (1 + 1e-12), 1e5, 200)  # sqrt(2 s / b) > 2 past rounding
+    root = ref._spiral_angle(b, s)
+    for near in (np.zeros(s.shape), root * (1 + 1e-3), np.full(s.shape, np.nan)):
+        np.testing.assert_array_equal(ref._spiral_angle(b, s, near), root)
+    np.testing.assert_allclose(arc_length(1.7, root), s, rtol=4e-15, atol=0)
+
+
 def test_chain_behind_a_head_angle_is_the_chain_of_its_time(contest):
     """Started from the head's polar angles, the chain is the one of the times, bit for bit.
 

@@ -202,31 +202,35 @@ def _spiral_angle(b: float, s: np.ndarray, near: np.ndarray | None = None) -> np
 
     The start: where sqrt(2 s / b) >= 2, the expansion for large theta,
     theta^2 = 2 s / b - 1/2 - ln(2 theta) - 1 / (8 theta^2) + ..., with the
-    logarithm taken at sqrt(2 s / b) and corrected to first order; within 3e-5
-    of the root (relative) from theta = 5 on, so two steps reach rounding.
+    logarithm taken at sqrt(2 s / b) and corrected to first order (the last
+    term taken at theta^2 = 2 s / b); below the root by at most 3.5e-3 of it,
+    and 3e-5 from theta = 5 on, so two steps reach rounding. There ``near`` is
+    not used.
     Nearer the centre the start is sqrt(2 s / b), which over-estimates the root
     (s(theta) >= b theta^2 / 2), or ``near`` where that is smaller: ``near``
     (NaN where unknown) is a polar angle close to the root, e.g. the root at a
     nearby arc length.
 
     The stop: once every step is at most 1e-8 theta, the iterate it gave is
-    converged to rounding. Newton's error after a step from theta_k is
-    e^2 s''/(2 s') with e <= |step| (the step is taken from above the root, or
-    from within 1e-8 theta below it), and s''/s' = theta / (1 + theta^2) <=
-    min(theta, 1 / theta), so the error left is at most 5e-17 theta.
+    converged to rounding. Newton's error after a step from an error e is
+    e^2 s''/(2 s'), with s''/s' = theta / (1 + theta^2) <= min(theta, 1 / theta),
+    and e is |step| up to that error itself, so the error left is at most
+    5e-17 theta.
     """
     u = 2 * s / b
     theta = np.sqrt(u)
     if theta.size and theta.min() >= 2.0:  # the chain's usual call: no masks
         log = np.log(2 * theta)
         theta = np.sqrt(u - 0.5 - log + (0.25 + log) / (2 * u))
-        # the iterates stay >= 1 (the start is within 1.5e-3 of the root), where
+        # the start is below the root (>= 1.53 here) by at most 3.5e-3 of it, so the
+        # first step overshoots and the iterates fall to the root: all stay >= 1, where
         # ln(theta + q) is asinh(theta) to rounding, at half its cost
         return _newton_spiral_angle(b, s, theta, lambda theta, q: np.log(theta + q))
     large = theta >= 2.0
-    log = np.log(2 * np.maximum(theta, 1.0))  # used where theta >= 2 only
-    # where theta < 2 the value under the root is unused (and may be negative)
-    start = np.sqrt(np.where(large, u - 0.5 - log + (0.25 + log) / (2 * u), 1.0))
+    # the start where theta >= 2 only; elsewhere the values under the root are unused
+    # (and may be negative), and the clipped u and theta keep them finite and silent
+    log, big_u = np.log(2 * np.maximum(theta, 2.0)), np.maximum(u, 4.0)
+    start = np.sqrt(np.where(large, big_u - 0.5 - log + (0.25 + log) / (2 * big_u), 1.0))
     theta = np.where(large, start, theta if near is None else np.fmin(theta, near))
     return _newton_spiral_angle(b, s, theta, lambda theta, q: np.arcsinh(theta))
 
@@ -377,8 +381,8 @@ def _sample_near(
     """:func:`_sample`, and the spirals' polar angle theta at ``u`` (NaN on the arcs).
 
     ``near`` (the shape of ``u``) holds polar angles close to the spiral's at each
-    ``u`` where known, NaN elsewhere: the angles of a nearby sample, which start
-    the inversion (:func:`_spiral_angle`). When every ``u`` is on one piece (most
+    ``u`` where known, NaN elsewhere: the angles of a nearby sample, which may start
+    the inversion near the centre (:func:`_spiral_angle`). When every ``u`` is on one piece (most
     calls of the chain: a spiral, or one arc near the S-curve) the pieces are not
     masked; empty pieces are skipped.
     """
@@ -472,8 +476,9 @@ def _next_handle(
     which the chain reuses as the next handle's front point. Newton's method starts
     at the point where the tracing stopped, from the residual already evaluated there.
     Each evaluation hands the spirals' inversion the polar angles of the one before
-    at the same entries (``theta``): they move by a tracing or Newton step. (Only
-    near the centre, theta < 2, are they its start; elsewhere its own start is closer.)
+    at the same entries (``theta``): they move by a tracing or Newton step. (They
+    start it only near the centre, where sqrt(2 s / b) < 2; elsewhere it ignores them
+    and starts from its expansion, two steps from the root.)
     """
     bound = 2 / d + curve.max_curvature
     lo = u + d
