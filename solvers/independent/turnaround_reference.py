@@ -206,6 +206,7 @@ def _spiral_angle(b: float, s: np.ndarray, near: np.ndarray | None = None) -> np
     term taken at theta^2 = 2 s / b); below the root by at most 3.5e-3 of it,
     and 3e-5 from theta = 5 on, so two steps reach rounding. There ``near`` is
     not used.
+
     Nearer the centre the start is sqrt(2 s / b), which over-estimates the root
     (s(theta) >= b theta^2 / 2), or ``near`` where that is smaller: ``near``
     (NaN where unknown) is a polar angle close to the root, e.g. the root at a
@@ -220,19 +221,22 @@ def _spiral_angle(b: float, s: np.ndarray, near: np.ndarray | None = None) -> np
     u = 2 * s / b
     theta = np.sqrt(u)
     if theta.size and theta.min() >= 2.0:  # the chain's usual call: no masks
-        log = np.log(2 * theta)
-        theta = np.sqrt(u - 0.5 - log + (0.25 + log) / (2 * u))
         # the start is below the root (>= 1.53 here) by at most 3.5e-3 of it, so the
         # first step overshoots and the iterates fall to the root: all stay >= 1, where
         # ln(theta + q) is asinh(theta) to rounding, at half its cost
-        return _newton_spiral_angle(b, s, theta, lambda theta, q: np.log(theta + q))
+        start = _expansion_start(u, theta)
+        return _newton_spiral_angle(b, s, start, lambda theta, q: np.log(theta + q))
     large = theta >= 2.0
-    # the start where theta >= 2 only; elsewhere the values under the root are unused
-    # (and may be negative), and the clipped u and theta keep them finite and silent
-    log, big_u = np.log(2 * np.maximum(theta, 2.0)), np.maximum(u, 4.0)
-    start = np.sqrt(np.where(large, big_u - 0.5 - log + (0.25 + log) / (2 * big_u), 1.0))
-    theta = np.where(large, start, theta if near is None else np.fmin(theta, near))
-    return _newton_spiral_angle(b, s, theta, lambda theta, q: np.arcsinh(theta))
+    # clipped: the values where theta >= 2, and finite, unused starts elsewhere
+    expansion = _expansion_start(np.maximum(u, 4.0), np.maximum(theta, 2.0))
+    start = np.where(large, expansion, theta if near is None else np.fmin(theta, near))
+    return _newton_spiral_angle(b, s, start, lambda theta, q: np.arcsinh(theta))
+
+
+def _expansion_start(u: np.ndarray, root_u: np.ndarray) -> np.ndarray:
+    """The large-angle start of :func:`_spiral_angle` at u = 2 s / b >= 4 (root_u = sqrt(u))."""
+    log = np.log(2 * root_u)
+    return np.sqrt(u - 0.5 - log + (0.25 + log) / (2 * u))
 
 
 def _newton_spiral_angle(b: float, s: np.ndarray, theta: np.ndarray, asinh) -> np.ndarray:
