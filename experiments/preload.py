@@ -8,7 +8,12 @@ with the import in a thread (one measurement; the solve itself took as long).
 The figures are still drawn in the main thread, after :func:`Preload.ready`.
 
 A task whose heavy part holds the interpreter (many small numpy calls, as the
-certificates do) gains nothing from it, so only the tasks that solve NLPs use it.
+certificates do) gains little from the thread itself. Task 3 uses it all the
+same, for another reason: imported before its certifying worker was started,
+matplotlib kept the worker's core idle for 0.65 s; in a thread started after
+the worker, the worker starts at once and the import shares the cores with the
+sweep (with the sweep's odd pitch given to the worker, q3 took 8.50 s instead
+of 9.22 s, median of 5 A/B runs).
 """
 
 from __future__ import annotations

@@ -13,12 +13,13 @@ from __future__ import annotations
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from experiments.atomic import atomic_write_json
-from experiments.figures import contact_figure, plt, save_figure
 from experiments.pools import InProcess, finish
+from experiments.preload import preload
 from experiments.progress import Progress
 from experiments.smallest_gaps import approach_gaps
 from experiments.tasks import BY_NAME
@@ -27,6 +28,9 @@ from solvers.independent import rectangles
 from solvers.numerics.path_eval import PathEvaluator
 from solvers.scenario import CoilingScenario, PitchSearch
 from solvers.tasks.min_pitch import WORKERS, Approach, MinPitch, approach_end, certifying_pool
+
+if TYPE_CHECKING:  # imported in a thread while the sweep runs (see run)
+    import matplotlib.pyplot as plt
 
 
 def run(
@@ -41,6 +45,9 @@ def run(
     out = Path(out)
     dragon = scenario.dragon
     with certifying_pool(WORKERS) as pool:
+        # Imported after the worker is started, so that the worker starts on the other core
+        # while this process imports; before it, the worker's core stood idle meanwhile.
+        figures = preload()
         with progress.step(
             f"sweeping {search.pitches().size} pitches, solving the grazing NLP, certifying"
         ):
@@ -56,6 +63,9 @@ def run(
             approach = (InProcess() if pool is None else pool.executor).submit(
                 approach_gaps, found.pitch, scenario.start_turn, scenario.head_speed, dragon, end
             )
+            figures.ready()
+            from experiments.figures import save_figure
+
             save_figure(_sweep_figure(found), out / "q3_pitch_sweep.png")
             save_figure(_contact_figure(found, scenario, search), out / "q3_contact.png")
             figure = _approach_figure(found, search, *approach.result())
@@ -115,6 +125,8 @@ def _evidence(approach: Approach) -> dict:
 
 
 def _sweep_figure(found: MinPitch) -> plt.Figure:
+    from experiments.figures import plt
+
     pitches = np.array([a.pitch for a in found.sweep])
     gaps = np.array([a.smallest_gap for a in found.sweep])
     ok = np.array([a.feasible for a in found.sweep])
@@ -149,6 +161,8 @@ def _sweep_figure(found: MinPitch) -> plt.Figure:
 
 
 def _contact_figure(found: MinPitch, scenario: CoilingScenario, search: PitchSearch) -> plt.Figure:
+    from experiments.figures import contact_figure
+
     dragon = scenario.dragon
     at = scenario.at_pitch(found.pitch).motion(np.array([found.t]), verify=False).answer
     spiral = ArchimedeanSpiral(found.pitch)
@@ -176,6 +190,8 @@ def _approach_figure(
 ) -> plt.Figure:
     """Smallest gap over all pairs against the head's radius, the last 20 s of the approach
     (:func:`experiments.smallest_gaps.approach_gaps`)."""
+    from experiments.figures import plt
+
     fig, ax = plt.subplots(figsize=(8, 4.2))
     ax.plot(head_radius, 1000 * gaps, color="tab:blue", lw=1.0)
     ax.axhline(0.0, color="black", lw=0.6)

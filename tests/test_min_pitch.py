@@ -189,8 +189,9 @@ def test_an_island_inside_the_bracket_drops_out():
 
 def test_shares_balance_the_estimated_costs():
     assert _shares([1.0] * 5, 1) == [[0, 1, 2, 3, 4]]
-    assert _shares([1.0] * 5, 2) == [[0, 2, 4], [1, 3]]  # alternately
-    assert _shares([5.0, 1.0, 1.0, 1.0, 1.0, 1.0], 2) == [[0], [1, 2, 3, 4, 5]]
+    assert _shares([1.0] * 5, 2) == [[1, 3], [0, 2, 4]]  # alternately, the odd one to a worker
+    assert _shares([1.0] * 5, 3) == [[2], [1, 4], [0, 3]]
+    assert _shares([5.0, 1.0, 1.0, 1.0, 1.0, 1.0], 2) == [[1, 2, 3, 4, 5], [0]]
 
 
 def test_pitches_examined_together_are_examined_one_by_one(small_dragon):

@@ -34,11 +34,17 @@ def test_the_figure_modules_are_imported_by_the_thread():
 
 @pytest.mark.parametrize(
     "script",
-    ["experiments.q2_termination", "experiments.q4_turnaround", "experiments.q5_speed_limit"],
+    [
+        "experiments.q2_termination",
+        "experiments.q3_min_pitch",
+        "experiments.q4_turnaround",
+        "experiments.q5_speed_limit",
+    ],
 )
-def test_the_nlp_tasks_import_matplotlib_only_to_draw(script):
+def test_the_tasks_import_matplotlib_only_to_draw(script):
     """q4 and q5 import matplotlib in the thread while they solve, not with the script;
-    q2 not at all (its figures are drawn in another process, experiments.drawing)."""
+    q3 in the thread once its certifying worker is started; q2 not at all (its
+    figures are drawn in another process, experiments.drawing)."""
     assert _fresh(f"import sys, {script}; print('matplotlib' in sys.modules)") == "False"
 
 
