@@ -10,10 +10,12 @@ The figures are still drawn in the main thread, after :func:`Preload.ready`.
 A task whose heavy part holds the interpreter (many small numpy calls, as the
 certificates do) gains little from the thread itself. Task 3 uses it all the
 same, for another reason: imported before its certifying worker was started,
-matplotlib kept the worker's core idle for 0.65 s; in a thread started after
-the worker, the worker starts at once and the import shares the cores with the
-sweep (with the sweep's odd pitch given to the worker, q3 took 8.50 s instead
-of 9.22 s, median of 5 A/B runs).
+matplotlib kept the worker's core idle for 0.65 s. In a thread started after
+the worker, the worker starts at once, and the import shares this process's
+interpreter with this process's share of the sweep, which is why that share is
+the smaller one (:func:`solvers.tasks.min_pitch._shares`). Both together: q3
+took 8.50 s instead of 9.22 s (medians of 5 runs each, ``python -m
+experiments.benchmark --against 9466611 --only "bench-dragon q3"``).
 """
 
 from __future__ import annotations

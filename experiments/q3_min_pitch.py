@@ -45,8 +45,8 @@ def run(
     out = Path(out)
     dragon = scenario.dragon
     with certifying_pool(WORKERS) as pool:
-        # Imported after the worker is started, so that the worker starts on the other core
-        # while this process imports; before it, the worker's core stood idle meanwhile.
+        # The figure modules are imported now, once the worker is started, in a thread: the
+        # worker starts on the other core meanwhile (imported before it, it waited 0.65 s).
         figures = preload()
         with progress.step(
             f"sweeping {search.pitches().size} pitches, solving the grazing NLP, certifying"

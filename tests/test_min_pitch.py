@@ -192,6 +192,8 @@ def test_shares_balance_the_estimated_costs():
     assert _shares([1.0] * 5, 2) == [[1, 3], [0, 2, 4]]  # alternately, the odd one to a worker
     assert _shares([1.0] * 5, 3) == [[2], [1, 4], [0, 3]]
     assert _shares([5.0, 1.0, 1.0, 1.0, 1.0, 1.0], 2) == [[1, 2, 3, 4, 5], [0]]
+    here, worker = _shares([1.0] * 31, 2)  # the contest sweep: 15 pitches here, 16 there
+    assert here == list(range(1, 31, 2)) and worker == list(range(0, 31, 2))
 
 
 def test_pitches_examined_together_are_examined_one_by_one(small_dragon):
