@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.allocator import keep_freed_memory
 from experiments.progress import Progress
 from experiments.tasks import ALL, BY_NAME, DESIGN, TASKS, Task
 from solvers.numerics.initial_guess import HeadScheduleError
@@ -295,6 +296,7 @@ def _run_task(args: argparse.Namespace, progress: Progress) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``bench-dragon`` console script."""
+    keep_freed_memory()
     try:
         parser = build_parser()
     except KeyboardInterrupt:  # Ctrl-C while the modules load: nothing was written
