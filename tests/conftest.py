@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from experiments.allocator import keep_freed_memory
 from formulation.dragon import Dragon
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,6 +52,17 @@ HEAVIEST_FIRST = (
     "test_writers.py",
 )
 """Test files that take longest (full suite, then fast tier), longest first; the rest follow."""
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """The suite's processes raise glibc's thresholds from the start, as ``bench-dragon`` does.
+
+    The tests that call ``experiments.cli.main`` in this process raise them
+    (:mod:`experiments.allocator`), and from then on the processes a test
+    starts inherit them: set here, before pytest-xdist starts its workers,
+    every test runs with them whatever the order the tests are run in.
+    """
+    keep_freed_memory()
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
