@@ -611,3 +611,33 @@ def test_approaching_an_irregular_design_the_peak_ratio_grows_without_bound():
         assert abs(cos_a / cos_b) == pytest.approx(found.ratio, rel=1e-9)
     assert all(later > earlier for earlier, later in zip(peaks, peaks[1:], strict=False))
     assert peaks[0] > 2.0 and peaks[-1] > 5 * peaks[0], peaks
+
+
+def test_a_peak_search_handed_the_checks_scan_is_the_one_that_solves_it():
+    """The design check hands the peak search the |rates| of its own chain solve at the
+    scan's times (one solve fewer); the search ends where it ends when it solves the
+    scan itself, bit for bit, and the check is the one with the search in a pool, which
+    solves it in the worker (``workers=2``). A scan of the wrong shape is refused by name."""
+    from solvers.independent.speed_peak import peak_search
+    from solvers.numerics.speed_window import sample_grid
+
+    curve = ref.construct_s_curve(PITCH, RADIUS, 1.0, 12.97, 11.75)
+    links = SMALL.link_lengths
+    window = dc.passage_window(curve, links)
+    _, _, _, rate = ref.chain_with_rates(curve, links, sample_grid(*window, 0.05), 1.0)
+    solved = peak_search(curve, links, window, 0.05)
+    handed = peak_search(curve, links, window, 0.05, scanned=np.abs(rate))
+    for name in ("ratio", "time", "handle", "tied_handles", "finite_difference_ratio"):
+        assert getattr(handed, name) == getattr(solved, name), name
+    for name in ("grid_times", "grid_envelope", "grid_handle"):
+        assert np.array_equal(getattr(handed, name), getattr(solved, name)), name
+    with pytest.raises(ValueError, match=r"scanned must have shape \(11, "):
+        peak_search(curve, links, window, 0.05, scanned=np.abs(rate)[:, 1:])
+    pooled = dc.check_design(PITCH, RADIUS, 12.97, 11.75, 1.0, SMALL, workers=2)
+    alone = dc.check_design(PITCH, RADIUS, 12.97, 11.75, 1.0, SMALL)
+    assert alone.regular and alone.peak_ratio == solved.ratio
+    assert _without_seconds(pooled.as_dict()) == _without_seconds(alone.as_dict())
+
+
+def _without_seconds(found: dict) -> dict:
+    return {key: value for key, value in found.items() if key != "seconds"}

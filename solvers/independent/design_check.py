@@ -418,7 +418,7 @@ def _check(
     if found["regular"]:
         clock = time.perf_counter()
         result, seconds["peak"] = (
-            _peak(curve, links, window, step) if peak is None else peak.result()
+            _peak(curve, links, window, step, np.abs(rate)) if peak is None else peak.result()
         )
         seconds["peak_wait"] = _lap(clock)
         found.update(result)
@@ -498,14 +498,16 @@ def _scan(curve, links, dragon, times, u, x, y, rate, seconds) -> dict:
     return found
 
 
-def _peak(curve, links, window, step) -> tuple[dict, float]:
+def _peak(curve, links, window, step, scanned=None) -> tuple[dict, float]:
     """rho* over the passage and all handles by the independent peak search; its wall time.
 
     A module-level function of picklable arguments: it may run in a worker process.
+    ``scanned``: the |rates| of :func:`_check`'s chain solve at the same samples, when
+    the search runs after it in this process (``peak_search``).
     """
     clock = time.perf_counter()
     try:
-        peak = peak_search(curve, links, window, step)
+        peak = peak_search(curve, links, window, step, scanned=scanned)
     except RuntimeError as error:
         failed = {"regular": False, "irregular_reason": f"the chain solver failed: {error}"}
         return failed, _lap(clock)

@@ -159,6 +159,7 @@ def peak_search(
     window: tuple[float, float],
     step: float = REFERENCE_STEP,
     handles: Sequence[int] | None = None,
+    scanned: np.ndarray | None = None,
 ) -> IndependentPeak:
     """rho* over ``window`` by the numpy solver: dense scan, bracket, zoom, finite differences.
 
@@ -179,6 +180,17 @@ def peak_search(
         eighth of the window.
     handles
         Only these handles count (default: all).
+    scanned
+        The scan's ratios if the caller has them: |rate| of every handle at
+        ``sample_grid(*window, step)`` from its own ``chain_with_rates`` of this
+        curve and these links at 1 m/s, shape (n_handles, n_times). The same
+        chain solve at the same times gives the same numbers, bit for bit, so a
+        caller that has solved it (the design check) need not have it solved twice.
+
+    Raises
+    ------
+    ValueError
+        If ``scanned`` does not have that shape.
     """
     links = np.asarray(link_lengths, float)
     window = check_window(window)
@@ -186,7 +198,15 @@ def peak_search(
     step = check_step("step", step, window)
     started = time.perf_counter()
     times = sample_grid(*window, step)
-    ratios = reference_ratios(curve, links, times)[1][chosen]
+    if scanned is None:
+        ratios = reference_ratios(curve, links, times)[1][chosen]
+    else:
+        wanted = (links.size + 1, times.size)
+        if np.shape(scanned) != wanted:
+            raise ValueError(
+                f"scanned must have shape {wanted} (handles, scan times), got {np.shape(scanned)}"
+            )
+        ratios = np.asarray(scanned, float)[chosen]
     envelope, handle = ratios.max(axis=0), chosen[ratios.argmax(axis=0)]
     seconds = {"scan": time.perf_counter() - started}
     started = time.perf_counter()
