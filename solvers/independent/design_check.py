@@ -760,16 +760,20 @@ def _block_candidates(cx, cy, half_diagonal, near: float) -> tuple[np.ndarray, .
     two tests are widened by a relative 1e-9 against rounding; the last decides.)
     """
     mid = cx.shape[1] // 2
-    drift = np.hypot(cx - cx[:, mid : mid + 1], cy - cy[:, mid : mid + 1]).max(axis=1)
-    reach = half_diagonal + drift
+    # distances as sqrt(dx^2 + dy^2), compared squared where a bound is widened anyway:
+    # np.hypot is several times slower and guards an overflow that metres cannot reach
+    dx, dy = cx - cx[:, mid : mid + 1], cy - cy[:, mid : mid + 1]
+    reach = half_diagonal + np.sqrt((dx * dx + dy * dy).max(axis=1))
     centres = np.column_stack([cx[:, mid], cy[:, mid]])
     widen = 1 + 1e-9
     pairs = cKDTree(centres).query_pairs((2 * reach.max() + near) * widen, output_type="ndarray")
-    i, j = pairs.min(axis=1), pairs.max(axis=1)
-    distance = np.hypot(cx[i, mid] - cx[j, mid], cy[i, mid] - cy[j, mid])
-    keep = (j >= i + 2) & (distance <= (reach[i] + reach[j] + near) * widen)
+    i, j = pairs[:, 0], pairs[:, 1]  # i < j
+    dx, dy = cx[i, mid] - cx[j, mid], cy[i, mid] - cy[j, mid]
+    bound = (reach[i] + reach[j] + near) * widen
+    keep = (j >= i + 2) & (dx * dx + dy * dy <= bound * bound)
     i, j = i[keep], j[keep]
-    circle = np.hypot(cx[i] - cx[j], cy[i] - cy[j]) - (half_diagonal[i] + half_diagonal[j])[:, None]
+    dx, dy = cx[i] - cx[j], cy[i] - cy[j]
+    circle = np.sqrt(dx * dx + dy * dy) - (half_diagonal[i] + half_diagonal[j])[:, None]
     pair, t = np.nonzero(circle <= near)
     return i[pair], j[pair], t
 
