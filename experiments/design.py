@@ -18,13 +18,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from experiments.atomic import atomic_write_json, atomic_write_text
-from experiments.figures import save_figure
 from experiments.pools import local_pool
+from experiments.preload import preload
 from experiments.progress import Progress
 from experiments.tasks import BY_NAME
 from experiments.viewer import design_viewer_html
@@ -47,6 +47,9 @@ from solvers.tasks.turnaround_design import (
     pareto_front,
     start_designs,
 )
+
+if TYPE_CHECKING:  # imported in a thread while the loops run (experiments.preload)
+    import matplotlib.pyplot as plt
 
 AGREEMENT_TOL = 1e-9
 """The NLP's rho* and the independent peak search's must agree to this (relative)."""
@@ -82,6 +85,9 @@ def run(
     bracket = (settings.min_ratio, settings.max_ratio)
     side_by_side = f"{settings.workers} process{'es' if settings.workers > 1 else ''}"
     with local_pool(settings.workers) as pool:
+        # matplotlib is imported here, in a thread, and not by the pool's processes, which
+        # import this module for its jobs but draw nothing
+        figures = preload()
         with progress.step(
             f"problems B (fastest) and A (shortest) by the exchange loop ({side_by_side})"
         ):
@@ -156,6 +162,9 @@ def run(
             "shortest admissible (A)": results["shortest"]["length_m"],
         },
     }
+    figures.ready()
+    from experiments.figures import save_figure
+
     with progress.step("drawing design_curves.png"):
         save_figure(
             curves_figure(
@@ -497,6 +506,8 @@ def _front_point(item, scenario, settings, limit_ratio: float) -> dict:
 
 def pareto_figure(summary: dict) -> plt.Figure:
     """Length against the largest admissible head speed: the front, A, B and the contest."""
+    from experiments.figures import plt
+
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
     front = [p for p in summary["pareto_front"] if "length_m" in p]
     speeds = [p["max_head_speed_m_per_s"] for p in front]
@@ -527,6 +538,8 @@ def pareto_figure(summary: dict) -> plt.Figure:
 
 def curves_figure(radius: float, curves: dict[str, TurnaroundGeometry]) -> plt.Figure:
     """The S-curves drawn together in the disc, each with its entry and exit."""
+    from experiments.figures import plt
+
     fig, ax = plt.subplots(figsize=(6.4, 6.4))
     phi = np.linspace(0, 2 * np.pi, 400)
     ax.plot(radius * np.cos(phi), radius * np.sin(phi), color="0.6", lw=1, label="disc")

@@ -39,12 +39,15 @@ def test_the_figure_modules_are_imported_by_the_thread():
         "experiments.q3_min_pitch",
         "experiments.q4_turnaround",
         "experiments.q5_speed_limit",
+        "experiments.design",
     ],
 )
 def test_the_tasks_import_matplotlib_only_to_draw(script):
     """q4 and q5 import matplotlib in the thread while they solve, not with the script;
     q3 in the thread once its certifying worker is started; q2 not at all (its
-    figures are drawn in another process, experiments.drawing)."""
+    figures are drawn in another process, experiments.drawing); the design in the
+    thread while its loops run, and its pool's processes, which import the module
+    for its jobs, not at all."""
     assert _fresh(f"import sys, {script}; print('matplotlib' in sys.modules)") == "False"
 
 
