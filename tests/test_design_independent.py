@@ -641,3 +641,17 @@ def test_a_peak_search_handed_the_checks_scan_is_the_one_that_solves_it():
 
 def _without_seconds(found: dict) -> dict:
     return {key: value for key, value in found.items() if key != "seconds"}
+
+
+def test_a_peak_search_over_a_folding_chain_raises_naming_the_moment():
+    """Across a jump of handle 1's nearest root (an irregular design, found so by the
+    check's bisection) the zoom climbs an unbounded ratio; the chain solved at the zoom's
+    last moment alone does not give it again, and the search says so, not an IndexError."""
+    from solvers.independent.speed_peak import peak_search
+
+    check = dc.check_design(PITCH, RADIUS, 12.97, 11.75, 2.0, SMALL)
+    assert check.status == "irregular" and "handle 1 jumps" in check.irregular_reason
+    curve = ref.construct_s_curve(PITCH, RADIUS, 2.0, 12.97, 11.75)
+    window = dc.passage_window(curve, SMALL.link_lengths)
+    with pytest.raises(RuntimeError, match=r"at t = 11\.89\d* s is not found again"):
+        peak_search(curve, SMALL.link_lengths, window, 0.05)

@@ -191,6 +191,10 @@ def peak_search(
     ------
     ValueError
         If ``scanned`` does not have that shape.
+    RuntimeError
+        If the chain solver fails, or if the peak the zoom ends at is not found
+        again by the chain solved at its moment alone (a chain that folds there,
+        where the ratio has no finite maximum).
     """
     links = np.asarray(link_lengths, float)
     window = check_window(window)
@@ -217,6 +221,12 @@ def peak_search(
     peak_time, ratio, levels = max(found, key=lambda item: item[1])
     at = reference_ratios(curve, links, np.array([peak_time]))[1][chosen, 0]
     tied = tuple(int(k) for k in chosen[at >= ratio * (1 - TIE_TOL)])
+    if not tied:  # e.g. where a handle's nearest root folds away and the ratio is unbounded
+        raise RuntimeError(
+            f"the peak ratio {ratio:.9g} zoomed to at t = {peak_time:.9g} s is not found again "
+            f"by the chain solved at that moment alone (largest ratio {np.max(at):.9g}): "
+            f"the chain is ill-conditioned there"
+        )
     difference = reference.finite_difference_speeds(
         curve, links, np.array([peak_time]), 1.0, FD_STEP
     )
