@@ -449,3 +449,28 @@ def test_a_design_ending_a_rounding_step_beyond_its_bound_is_put_back_on_it() ->
     x[:3] = THETA_MAX - 1.0, THETA_MAX + 1e-6, 2.0  # beyond rounding: refused
     with pytest.raises(ValueError, match="beyond its bounds"):
         model.design(x)
+
+
+def test_a_base_irregular_when_scanned_again_after_a_rejection_is_a_design_error(monkeypatch):
+    """After a rejected step the loop scans its base again with the new peaks tracked; if
+    that scan finds the chain irregular, the loop ends with a DesignError naming the base
+    (which the multi-start records), not with the scan's own exception."""
+    import solvers.tasks.turnaround_design as td
+
+    calls = []
+    look = td._look
+
+    def third_fails(*args, **kwargs):
+        calls.append(args[1].n_benches)
+        if len(calls) == 3:
+            raise td._IrregularError("handle 2 jumps by 1 m near t = 3 s")
+        return look(*args, **kwargs)
+
+    monkeypatch.setattr(td, "_look", third_fails)
+    monkeypatch.setattr(td, "_worse", lambda *args: True)  # every new scan rejects its step
+    with pytest.raises(td.DesignError, match=r"scanned again with the handles \[.*\] tracked"):
+        td.optimise_design("shortest", PITCH, RADIUS, prefix_dragon(CONTEST_DRAGON, 4), 2.0)
+    assert len(calls) == 3
+    calls.clear()
+    found = td.optimise_or_error("shortest", PITCH, RADIUS, prefix_dragon(CONTEST_DRAGON, 4), 2.0)
+    assert isinstance(found, td.DesignError) and "handle 2 jumps" in str(found)

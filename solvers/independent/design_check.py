@@ -54,7 +54,9 @@ is found, a spike narrower than the sampling could hide), and the smallest gap
 is the smallest exact signed distance at the samples. ``certify_contacts`` adds
 the exact certificate (:func:`solvers.independent.certificate.certify`), which
 proves the absence of contact between the samples too. The chain is solved once
-at the samples for the jumps and the gaps, and once more by the peak search.
+at the samples, for the jumps, the gaps and the scan of the peak search (which
+solves it again in its own process with ``workers=2``); the zoom solves it at
+its own times.
 """
 
 from __future__ import annotations
@@ -509,7 +511,7 @@ def _peak(curve, links, window, step, scanned=None) -> tuple[dict, float]:
     try:
         peak = peak_search(curve, links, window, step, scanned=scanned)
     except RuntimeError as error:
-        failed = {"regular": False, "irregular_reason": f"the chain solver failed: {error}"}
+        failed = {"regular": False, "irregular_reason": f"the peak search failed: {error}"}
         return failed, _lap(clock)
     if not math.isfinite(peak.ratio):
         return {"regular": False, "irregular_reason": "the speed ratio is not finite"}, _lap(clock)

@@ -183,9 +183,11 @@ def peak_search(
     scanned
         The scan's ratios if the caller has them: |rate| of every handle at
         ``sample_grid(*window, step)`` from its own ``chain_with_rates`` of this
-        curve and these links at 1 m/s, shape (n_handles, n_times). The same
-        chain solve at the same times gives the same numbers, bit for bit, so a
-        caller that has solved it (the design check) need not have it solved twice.
+        curve and these links at 1 m/s, shape (len(link_lengths) + 1, n_times):
+        all handles, whatever ``handles`` chooses. The same chain solve at the
+        same times gives the same numbers, bit for bit, so a caller that has
+        solved it (the design check) need not have it solved twice; the
+        result's ``seconds["scan"]`` is then only the time to read it.
 
     Raises
     ------

@@ -485,7 +485,13 @@ def optimise_design(
                 active, design, scale, pinned = active | learned, base, scale / 4, True
                 geometry = design_curve(pitch, radius, base)
                 scout = _scout(dragon, active)
-                found, nears = _look(geometry, scout, step, active, kinks, use_nears, near_kink)
+                try:
+                    found, nears = _look(geometry, scout, step, active, kinks, use_nears, near_kink)
+                except _IrregularError as error:  # the base, scanned on more handles now
+                    raise DesignError(
+                        f"the {problem} design's base {_named(base)}, scanned again with the "
+                        f"handles {sorted(active)} tracked, is irregular: {error}"
+                    ) from error
                 if progress:
                     progress(f"{problem}: rejected (new peaks); trust region {scale:g}")
             else:
