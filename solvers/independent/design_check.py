@@ -411,16 +411,17 @@ def _check(
             peak = pool.submit(_peak, curve, links, window, step)
         times = sample_grid(*window, check_step("step", step, window))
         u, x, y, rate = reference.chain_with_rates(curve, links, times, 1.0)
+        speeds = np.abs(rate)  # the scans', the jumps' and the peak search's, taken once
     except RuntimeError as error:
         found["irregular_reason"] = f"the chain solver failed: {error}"
         u = None
     seconds["chain"] = _lap(clock)
     if u is not None:
-        found.update(_scan(curve, links, dragon, times, u, x, y, rate, seconds))
+        found.update(_scan(curve, links, dragon, times, u, x, y, speeds, seconds))
     if found["regular"]:
         clock = time.perf_counter()
         result, seconds["peak"] = (
-            _peak(curve, links, window, step, np.abs(rate)) if peak is None else peak.result()
+            _peak(curve, links, window, step, speeds) if peak is None else peak.result()
         )
         seconds["peak_wait"] = _lap(clock)
         found.update(result)
@@ -468,13 +469,13 @@ _NOT_FOUND = {
 """The fields of :class:`DesignCheck` that the passage's scans fill, before they do."""
 
 
-def _scan(curve, links, dragon, times, u, x, y, rate, seconds) -> dict:
+def _scan(curve, links, dragon, times, u, x, y, speeds, seconds) -> dict:
     """The sampled gaps and speeds, and regularity (jumps), from one chain solve at the samples."""
     clock = time.perf_counter()
     gaps = _smallest_gap(x, y, dragon)
     seconds["gaps"] = _lap(clock)
     found = {
-        "sampled_ratio": float(np.abs(rate).max()),
+        "sampled_ratio": float(speeds.max()),
         "min_gap": gaps.min_gap,
         "min_gap_pair": gaps.pair,
         "min_gap_time": None if gaps.index is None else float(times[gaps.index]),
@@ -485,7 +486,7 @@ def _scan(curve, links, dragon, times, u, x, y, rate, seconds) -> dict:
     }
     clock = time.perf_counter()
     try:
-        jump = find_jump(curve, links, times, u, rate)
+        jump = find_jump(curve, links, times, u, speeds)
     except RuntimeError as error:
         found["irregular_reason"] = f"the chain solver failed: {error}"
         return found
