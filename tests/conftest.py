@@ -7,6 +7,7 @@ The ``slow`` marker (registered in ``pyproject.toml``) marks what needs contest-
 from __future__ import annotations
 
 import fcntl
+import gc
 import os
 import subprocess
 import sys
@@ -54,6 +55,17 @@ HEAVIEST_FIRST = (
 """Test files that take longest (full suite, then fast tier), longest first; the rest follow."""
 
 
+YOUNG_OBJECTS = 50_000
+"""Objects allocated between two collections of the young generation (Python's default: 700).
+
+Each full collection walks every object a test process has imported (CasADi, matplotlib,
+openpyxl, dask: over half a million), and reading a contest xlsx makes some 10^5 cell
+objects, so at the default the two test processes spent about 10 s of CPU in the collector
+over the suite; with this, 2.4 s (timed by a ``gc.callbacks`` hook). Only the tests'
+own processes: what a test starts (``bench-dragon``, pool workers) runs as a user's does.
+"""
+
+
 def pytest_configure(config: pytest.Config) -> None:
     """The suite's processes raise glibc's thresholds from the start, as ``bench-dragon`` does.
 
@@ -61,8 +73,11 @@ def pytest_configure(config: pytest.Config) -> None:
     (:mod:`experiments.allocator`), and from then on the processes a test
     starts inherit them: set here, before pytest-xdist starts its workers,
     every test runs with them whatever the order the tests are run in.
+
+    They also collect garbage less often (:data:`YOUNG_OBJECTS`).
     """
     keep_freed_memory()
+    gc.set_threshold(YOUNG_OBJECTS, *gc.get_threshold()[1:])
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
