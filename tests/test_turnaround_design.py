@@ -181,8 +181,9 @@ def _answers(value):
 def test_design_answers_do_not_depend_on_the_workers(tmp_path) -> None:
     """One process or a pool of two: the same design.json, bit for bit, but for wall times.
 
-    With 8 benches the peaks are the contest dragon's (they sit on the first
-    handles), so B, A and one point of the front between them are all solved.
+    With 6 benches the peaks are the contest dragon's (they sit on the first
+    handles), so B, A and one point of the front between them are all solved:
+    the same three designs as with 8 benches, at 7 instead of 10 s a run.
     """
     import json
 
@@ -191,13 +192,13 @@ def test_design_answers_do_not_depend_on_the_workers(tmp_path) -> None:
     summaries = []
     for workers in ("1", "2"):
         out = tmp_path / f"workers-{workers}"
-        args = ["design", "--n-benches", "8", "--pareto-points", "1", "--workers", workers]
+        args = ["design", "--n-benches", "6", "--pareto-points", "1", "--workers", workers]
         assert main([*args, "--quiet", "--out", str(out)]) == 0
         summaries.append(json.loads((out / "design.json").read_text()))
     one, two = (_answers(s) for s in summaries)
     assert one["fastest"] == two["fastest"] and one["shortest"] == two["shortest"]
     assert one["pareto_front"] == two["pareto_front"]
-    # A's nearest pair (the head and bench 7, about 0.2 m apart) is one of the NLP's.
+    # A's nearest pair (the head and bench 5, about 0.45 m apart) is one of the NLP's.
     assert one["shortest"]["independent"]["min_gap"] < 0.5
     _near_pair_is_held(one["shortest"])
     # The front's point lies between B and A, and the independent peak search agrees with it.
