@@ -9,6 +9,9 @@ runs and the test tiers) runs alternately in this checkout and in a temporary gi
 worktree of revision ``REV``, with the same Python, and the ratio of the medians is
 printed. A shared machine's speed drifts from minute to minute, often by more than
 a change gains; runs taken in turns share the drift.
+
+Each tree's packages are byte-compiled first (:func:`byte_compile`), so that the cases
+measure what a user's second run takes even where Python may not write its bytecode.
 """
 
 from __future__ import annotations
@@ -109,6 +112,26 @@ def _run_checked(command: list[str], root: Path) -> None:
         raise CaseFailedError(
             f"{' '.join(command[1:])} exited with {done.returncode}:\n" + "\n".join(tail)
         )
+
+
+PACKAGES = ("formulation", "solvers", "experiments", "tests")
+"""The project's packages, byte-compiled before any case runs (:func:`byte_compile`)."""
+
+
+def byte_compile(root: Path = ROOT) -> None:
+    """Write the bytecode of ``root``'s packages into their ``__pycache__``, once.
+
+    Every case that runs as a command starts fresh Python processes (the test
+    suite about a hundred), and each imports the project. Python caches the
+    compiled modules at the first import, so on a developer's machine every
+    later run reads them; where the environment forbids writing them
+    (``PYTHONDONTWRITEBYTECODE``, set on many CI images and on these machines)
+    each process compiles them again, 0.1 to 0.3 s apiece, and the suite
+    measured that rather than its tests: about 20 s of its CPU. ``compileall``
+    writes them whatever that setting says, as the warm-up runs fill the other
+    caches. Nothing a case computes depends on it.
+    """
+    _run_checked([sys.executable, "-m", "compileall", "-q", *PACKAGES], root)
 
 
 def _pytest(*args: str) -> Callable[..., None]:
@@ -239,6 +262,8 @@ def _against(cases: list, revision: str, repeat: int) -> dict:
     results = {}
     print(f"{'case':60s} {'here':>9s} {revision[:9]:>9s} {'ratio':>6s}   runs")
     with _worktree(revision) as other:
+        byte_compile(ROOT)
+        byte_compile(other)
         for name, run, _, weight in cases:
             if not getattr(run, "command", False):
                 print(f"{name:60s} (runs in this process: not compared)")
@@ -279,6 +304,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             atomic_write_json(args.json, results)
         return 0
+    byte_compile(ROOT)
     results = {}
     print(f"{'case':60s} {'median':>9s} {'target':>8s}   runs")
     for name, run, target, weight in CASES:

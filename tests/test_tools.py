@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import math
+import sys
 import tarfile
 from pathlib import Path
 
@@ -18,7 +19,9 @@ from experiments.study import plan_study
 from solvers.independent import reference
 
 
-def test_benchmark_takes_medians_and_every_case_has_a_known_target():
+def test_benchmark_takes_medians_and_every_case_has_a_known_target(monkeypatch):
+    compiled = []
+    monkeypatch.setattr(benchmark, "byte_compile", compiled.append)
     times = iter([0.3, 0.1, 0.2])
     median, runs = benchmark.median_seconds(lambda: next(times), 3)
     assert (median, runs) == (0.2, [0.3, 0.1, 0.2])  # reported durations are used as given
@@ -28,6 +31,29 @@ def test_benchmark_takes_medians_and_every_case_has_a_known_target():
         assert callable(run) and weight > 0, name
         assert target is None or target > 0, name
     assert benchmark.main(["--only", "no case has this name", "--repeat", "1"]) == 0
+    assert compiled == [benchmark.ROOT]
+
+
+def test_the_benchmark_byte_compiles_a_tree_where_python_may_not(tmp_path, monkeypatch):
+    """With ``PYTHONDONTWRITEBYTECODE`` set, an import writes no bytecode; the benchmark's
+    compile does, where the import system reads it."""
+    import importlib.util
+    import subprocess
+
+    package = tmp_path / "pkg"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "mod.py").write_text("VALUE = 1\n")
+    cached = Path(importlib.util.cache_from_source(str(package / "mod.py")))
+    monkeypatch.setenv("PYTHONDONTWRITEBYTECODE", "1")
+    subprocess.run([sys.executable, "-c", "import pkg.mod"], check=True, cwd=tmp_path)
+    assert not cached.exists()
+    monkeypatch.setattr(benchmark, "PACKAGES", ("pkg",))
+    benchmark.byte_compile(tmp_path)
+    assert cached.is_file()
+    (package / "broken.py").write_text("def broken(:\n")
+    with pytest.raises(benchmark.CaseFailedError, match="compileall .* exited with 1"):
+        benchmark.byte_compile(tmp_path)
 
 
 def test_a_failed_case_is_recorded_with_its_output_and_the_others_still_run(
@@ -38,6 +64,7 @@ def test_a_failed_case_is_recorded_with_its_output_and_the_others_still_run(
     failing = benchmark._command("experiments.no_such_module")
     cases = [("fails", failing, 1.0, 0.2), ("runs", lambda: 0.25, 1.0, 1)]
     monkeypatch.setattr(benchmark, "CASES", cases)
+    monkeypatch.setattr(benchmark, "byte_compile", lambda root: None)
     out = tmp_path / "bench.json"
     assert benchmark.main(["--repeat", "1", "--json", str(out)]) == 0
     results = json.loads(out.read_text())
