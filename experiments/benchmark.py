@@ -114,8 +114,9 @@ def _run_checked(command: list[str], root: Path) -> None:
         )
 
 
-PACKAGES = ("formulation", "solvers", "experiments", "tests")
-"""The project's packages, byte-compiled before any case runs (:func:`byte_compile`)."""
+PACKAGES = ("formulation", "solvers", "experiments")
+"""The project's packages, byte-compiled before any case runs (:func:`byte_compile`). Not
+``tests``: pytest compiles the test files itself, after rewriting their asserts."""
 
 
 def byte_compile(root: Path = ROOT) -> None:
@@ -130,8 +131,23 @@ def byte_compile(root: Path = ROOT) -> None:
     measured that rather than its tests: about 20 s of its CPU. ``compileall``
     writes them whatever that setting says, as the warm-up runs fill the other
     caches. Nothing a case computes depends on it.
+
+    Raises
+    ------
+    CaseFailedError
+        If a module does not compile (the cases that import it fail on their own).
     """
     _run_checked([sys.executable, "-m", "compileall", "-q", *PACKAGES], root)
+
+
+def _byte_compiled(root: Path) -> str | None:
+    """:func:`byte_compile` ``root``; what failed, printed, or None. The cases run either way."""
+    try:
+        byte_compile(root)
+    except CaseFailedError as error:
+        print(f"byte-compiling {root} failed; the cases run uncompiled:\n{error}")
+        return str(error)
+    return None
 
 
 def _pytest(*args: str) -> Callable[..., None]:
@@ -262,8 +278,9 @@ def _against(cases: list, revision: str, repeat: int) -> dict:
     results = {}
     print(f"{'case':60s} {'here':>9s} {revision[:9]:>9s} {'ratio':>6s}   runs")
     with _worktree(revision) as other:
-        byte_compile(ROOT)
-        byte_compile(other)
+        for tree in (ROOT, other):
+            if failed := _byte_compiled(tree):
+                results[f"byte_compile {tree}"] = {"failed": failed}
         for name, run, _, weight in cases:
             if not getattr(run, "command", False):
                 print(f"{name:60s} (runs in this process: not compared)")
@@ -304,8 +321,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             atomic_write_json(args.json, results)
         return 0
-    byte_compile(ROOT)
     results = {}
+    if failed := _byte_compiled(ROOT):
+        results["byte_compile"] = {"failed": failed}
     print(f"{'case':60s} {'median':>9s} {'target':>8s}   runs")
     for name, run, target, weight in CASES:
         if args.only not in name:

@@ -61,7 +61,7 @@ YOUNG_OBJECTS = 50_000
 Each full collection walks every object a test process has imported (CasADi, matplotlib,
 openpyxl, dask: over half a million), and reading a contest xlsx makes some 10^5 cell
 objects, so at the default the two test processes spent about 10 s of CPU in the collector
-over the suite; with this, 2.4 s (timed by a ``gc.callbacks`` hook). Only the tests'
+over the suite; with this, 1.9 s (timed by a ``gc.callbacks`` hook). Only the tests'
 own processes: what a test starts (``bench-dragon``, pool workers) runs as a user's does.
 """
 

@@ -18,6 +18,8 @@ from experiments.baselines import plain_q1
 from experiments.study import plan_study
 from solvers.independent import reference
 
+README = benchmark.ROOT / "README.md"
+
 
 def test_benchmark_takes_medians_and_every_case_has_a_known_target(monkeypatch):
     compiled = []
@@ -32,6 +34,14 @@ def test_benchmark_takes_medians_and_every_case_has_a_known_target(monkeypatch):
         assert target is None or target > 0, name
     assert benchmark.main(["--only", "no case has this name", "--repeat", "1"]) == 0
     assert compiled == [benchmark.ROOT]
+
+
+def test_the_benchmark_ci_and_readme_byte_compile_the_same_packages():
+    command = "python -m compileall -q " + " ".join(benchmark.PACKAGES)
+    for name in benchmark.PACKAGES:
+        assert (benchmark.ROOT / name / "__init__.py").is_file(), name
+    for text in ((benchmark.ROOT / ".ci" / "run").read_text(), README.read_text()):
+        assert f".venv/bin/{command}" in text
 
 
 def test_the_benchmark_byte_compiles_a_tree_where_python_may_not(tmp_path, monkeypatch):
@@ -64,10 +74,15 @@ def test_a_failed_case_is_recorded_with_its_output_and_the_others_still_run(
     failing = benchmark._command("experiments.no_such_module")
     cases = [("fails", failing, 1.0, 0.2), ("runs", lambda: 0.25, 1.0, 1)]
     monkeypatch.setattr(benchmark, "CASES", cases)
-    monkeypatch.setattr(benchmark, "byte_compile", lambda root: None)
+
+    def no_bytecode(root):
+        raise benchmark.CaseFailedError("-m compileall exited with 1: a module does not compile")
+
+    monkeypatch.setattr(benchmark, "byte_compile", no_bytecode)
     out = tmp_path / "bench.json"
     assert benchmark.main(["--repeat", "1", "--json", str(out)]) == 0
     results = json.loads(out.read_text())
+    assert "does not compile" in results["byte_compile"]["failed"]  # and the cases still ran:
     assert "exited with 1" in results["fails"]["failed"]
     assert "No module named experiments.no_such_module" in results["fails"]["failed"]
     assert results["runs"]["median_s"] == 0.25
