@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import resource
 import statistics
 import subprocess
 import sys
@@ -49,6 +50,60 @@ def median_seconds(run: Callable[[], object], repeat: int) -> tuple[float, list[
         wall = time.perf_counter() - started
         times.append(float(reported) if isinstance(reported, float) else wall)
     return statistics.median(times), times
+
+
+PROC_STAT = Path("/proc/stat")
+"""Linux's CPU time counters, read for the hypervisor's share (:func:`steal_ticks`)."""
+
+
+def steal_ticks(stat: Path = PROC_STAT) -> tuple[int, int] | None:
+    """(steal, total) clock ticks of all CPUs since boot, from ``/proc/stat``; None without it.
+
+    Steal is the time a virtual machine's CPUs were ready to run but the hypervisor ran
+    something else: on a shared machine it makes every wall time longer, by a share
+    that changes from minute to minute (up to a third at times here), and no CPU time shows
+    it. Total is user + nice + system + idle + iowait + irq + softirq + steal (guest
+    time is counted in user already).
+    """
+    try:
+        fields = stat.read_text(encoding="ascii").split("\n", 1)[0].split()
+    except OSError:
+        return None
+    if not fields or fields[0] != "cpu":
+        return None
+    ticks = [int(value) for value in fields[1:9]]
+    return (ticks[7] if len(ticks) > 7 else 0), sum(ticks)
+
+
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and of its children that have ended (user + system)."""
+    own, children = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def measured(run: Callable[[], object], repeat: int) -> dict:
+    """:func:`median_seconds` of ``run``, with the CPU seconds per run and the steal share.
+
+    The CPU seconds are this process's and its children's (a command case's processes
+    are its children); the steal share is the hypervisor's share of the machine's time
+    over the runs (None where ``/proc/stat`` is not there). Both say how far a wall time
+    was the machine's rather than the code's.
+    """
+    cpu, ticks = _cpu_seconds(), steal_ticks()
+    median, runs = median_seconds(run, repeat)
+    after = steal_ticks()
+    share = None
+    if ticks is not None and after is not None and after[1] > ticks[1]:
+        share = (after[0] - ticks[0]) / (after[1] - ticks[1])
+    return {
+        "median_s": median,
+        "runs_s": runs,
+        "cpu_s_per_run": (_cpu_seconds() - cpu) / len(runs),
+        "steal_share": share,
+    }
 
 
 def _task1_solve() -> dict:
@@ -324,22 +379,27 @@ def main(argv: list[str] | None = None) -> int:
     results = {}
     if failed := _byte_compiled(ROOT):
         results["byte_compile"] = {"failed": failed}
-    print(f"{'case':60s} {'median':>9s} {'target':>8s}   runs")
+    print(f"{'case':60s} {'median':>9s} {'target':>8s}   runs  cpu/run steal")
     for name, run, target, weight in CASES:
         if args.only not in name:
             continue
         try:
             if weight >= 1:
                 run()  # warm-up: imports, caches (long cases are their own warm-up)
-            median, runs = median_seconds(run, max(1, round(args.repeat * weight)))
+            found = measured(run, max(1, round(args.repeat * weight)))
         except CaseFailedError as error:  # the other cases are still measured, and recorded
             results[name] = {"failed": str(error), "target_s": target}
             print(f"{name:60s}   FAILED\n{error}")
             continue
-        results[name] = {"median_s": median, "runs_s": runs, "target_s": target}
+        results[name] = found | {"target_s": target}
+        median, steal = found["median_s"], found["steal_share"]
         shown = f"{target:.3f}" if target else "-"
         flag = "" if target is None or median <= target else "  OVER TARGET"
-        print(f"{name:60s} {median:8.3f}s {shown:>8s}   {len(runs)}{flag}")
+        stolen = "-" if steal is None else f"{steal:.0%}"
+        print(
+            f"{name:60s} {median:8.3f}s {shown:>8s}   {len(found['runs_s'])}"
+            f"   {found['cpu_s_per_run']:7.2f}s {stolen:>5s}{flag}"
+        )
     for ours, plain, key in RATIOS:
         if ours in results and plain in results:
             ratio = results[ours]["median_s"] / results[plain]["median_s"]

@@ -36,6 +36,21 @@ def test_benchmark_takes_medians_and_every_case_has_a_known_target(monkeypatch):
     assert compiled == [benchmark.ROOT]
 
 
+def test_the_benchmark_counts_its_childrens_cpu_and_the_hypervisors_share(tmp_path):
+    import subprocess
+
+    burn = "import time\nt = time.process_time()\nwhile time.process_time() - t < 0.2: pass"
+    found = benchmark.measured(lambda: subprocess.run([sys.executable, "-c", burn], check=True), 2)
+    assert found["cpu_s_per_run"] >= 0.2 and len(found["runs_s"]) == 2
+    stat = tmp_path / "stat"
+    # user nice system idle iowait irq softirq steal guest guest_nice, then the per-CPU lines
+    stat.write_text("cpu  100 5 50 800 10 3 2 30 7 0\ncpu0 50 2 25 400 5 1 1 15 3 0\n")
+    assert benchmark.steal_ticks(stat) == (30, 1000)
+    assert benchmark.steal_ticks(tmp_path / "none") is None
+    stat.write_text("intr 1 2 3\n")
+    assert benchmark.steal_ticks(stat) is None
+
+
 def test_the_benchmark_ci_and_readme_byte_compile_the_same_packages():
     command = "python -m compileall -q " + " ".join(benchmark.PACKAGES)
     for name in benchmark.PACKAGES:
@@ -86,6 +101,9 @@ def test_a_failed_case_is_recorded_with_its_output_and_the_others_still_run(
     assert "exited with 1" in results["fails"]["failed"]
     assert "No module named experiments.no_such_module" in results["fails"]["failed"]
     assert results["runs"]["median_s"] == 0.25
+    assert results["runs"]["cpu_s_per_run"] >= 0
+    steal = results["runs"]["steal_share"]
+    assert steal is None or 0 <= steal <= 1
     assert "FAILED" in capsys.readouterr().out
 
 
