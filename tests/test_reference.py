@@ -480,21 +480,57 @@ def test_chain_behind_refuses_bad_head_angles(head):
         chain_behind(PITCH, LINKS, head)
 
 
-def test_turnaround_chain_on_the_in_spiral_is_the_sphere_traced_one(turnaround_curve, monkeypatch):
+@pytest.mark.parametrize("join_columns", [None, 4])
+def test_turnaround_chain_on_the_in_spiral_is_the_sphere_traced_one(
+    turnaround_curve, monkeypatch, join_columns
+):
     """Behind a handle on the in-spiral the chain is solved in polar angles (Task 1's step).
 
     The handle-by-handle sphere tracing in arc length, the other method of the
     module, gives the same handles to its Newton tolerance (measured: 1.1e-12 m).
+    With 41 times every column leaves the tracing at the handle where the last of
+    them reaches the in-spiral; with ``_JOIN_COLUMNS = 4`` they leave it at
+    different handles, each at its first on the in-spiral.
     """
     ref, curve = turnaround_curve
     times = np.linspace(-100.0, 100.0, 41)
+    if join_columns is not None:
+        monkeypatch.setattr(ref, "_JOIN_COLUMNS", join_columns)
+    joins = []
+    join = ref._InSpiralTail.join
+    monkeypatch.setattr(
+        ref._InSpiralTail, "join", lambda tail, k, *args: joins.append(k) or join(tail, k, *args)
+    )
     fast = ref.chain_with_rates(curve, LINKS, times, 1.0)
-    monkeypatch.setattr(ref, "_in_spiral_tail", _never)
+    assert len(joins) == (1 if join_columns is None else len(set(joins))) and joins == sorted(joins)
+    if join_columns is not None:
+        assert len(joins) > 10
+    monkeypatch.setattr(ref._InSpiralTail, "step", _never)
     with pytest.raises(AssertionError, match="tail"):  # the tail is what solved ``fast``
         ref.chain_with_rates(curve, LINKS, times, 1.0)
     traced = _sphere_traced(ref, curve, times)
     for a, b in zip(fast, traced, strict=True):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-11)
+
+
+def test_a_root_on_the_handles_own_arc_is_the_circles(turnaround_curve):
+    """Where the nearest root is on the front handle's arc it is read off the circle; the
+    sphere tracing and Newton's method find the same root to 1e-12 m, and beyond the arc's
+    end (or for a link longer than the arc's diameter) the circle gives none."""
+    ref, curve = turnaround_curve
+    u = -curve.length * np.linspace(0.0, 1.0, 201)[1:-1]
+    for d in (1.65, 2.86):
+        px, py, _, _ = ref._sample(curve, u)
+        circle = ref._same_arc_root(curve, u, d)
+        traced, _ = ref._traced_root(curve, u, d, px, py, ref._MAX_TRACE)
+        on = np.isfinite(circle)
+        assert 50 < on.sum() < u.size  # on both arcs, and not where the root is past an end
+        np.testing.assert_allclose(circle[on], traced[on], rtol=0, atol=1e-12)
+        # NaN exactly where the traced root is not on the front handle's arc
+        first = (u >= -curve.length1) & (traced <= 0.0)
+        second = (u < -curve.length1) & (traced <= -curve.length1)
+        np.testing.assert_array_equal(on, first | second)
+    assert np.isnan(ref._same_arc_root(curve, u, 2 * curve.r1 + 0.1)).all()
 
 
 def _never(*_):

@@ -576,14 +576,29 @@ def _chain_from(b, hi: np.ndarray, d: np.ndarray, calls: _Calls) -> np.ndarray:
     # returned theta is within about half an ulp of the exact chain.
     lo = np.zeros_like(hi)
     for k in range(d.size):
-        delta = _next_delta(b, hi, lo, float(d[k]), calls)
-        s_new = hi + delta  # TwoSum(hi, delta)
-        bv = s_new - hi
-        lo = lo + ((hi - (s_new - bv)) + (delta - bv))
-        hi = s_new + lo  # renormalise
-        lo = lo - (hi - s_new)
+        hi, lo = step_behind(b, hi, lo, float(d[k]), calls)
         out[k + 1] = hi
     return out
+
+
+def step_behind(
+    b: float, hi: np.ndarray, lo: np.ndarray, d: float, calls: _Calls | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The polar angles, as compensated sums ``hi + lo``, of the handles ``d`` behind ``hi + lo``.
+
+    One link of the chain (:func:`chain_behind`), unchecked: ``b = pitch / (2 pi)``,
+    ``hi`` > 0 finite, ``lo`` its low-order part (zeros for an angle known only to
+    rounding), ``d`` > 0. The turnaround's reference solver steps the handles it has
+    on the in-spiral with it, one link at a time. ``calls`` groups the columns
+    (:class:`_Calls`); by default they are one call.
+    """
+    delta = _next_delta(b, hi, lo, d, _Calls([hi.size]) if calls is None else calls)
+    s_new = hi + delta  # TwoSum(hi, delta)
+    bv = s_new - hi
+    lo = lo + ((hi - (s_new - bv)) + (delta - bv))
+    hi = s_new + lo  # renormalise
+    lo = lo - (hi - s_new)
+    return hi, lo
 
 
 def spiral_points(pitch: float, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

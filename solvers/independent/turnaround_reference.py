@@ -73,11 +73,17 @@ and min(h_K, d/2 - gap): about sqrt(2 gap / K) where c is small, so a graze is
 crossed in a few steps, and near a double root a step covers a fraction of
 about sqrt(|f''| / K) of the distance left, so the approach is geometric.
 
+Behind a handle on an arc the path is the arc's circle up to the arc's end, where
+the chord is 2 r sin((w - u) / (2 r)): if it reaches d there, at
+w = u + 2 r asin(d / (2 r)), that is the nearest root, and nothing is traced.
+
 Behind a handle on the in-spiral (u >= 0) the path is the in-spiral further
-out, so once every entry of a handle is there the rest of the chain is the
-spiral's: it is solved in polar angles by the Task 1 reference solver
-(``reference.chain_behind``, whose nearest root is proven there), without
-inverting the arc length at every step, and u = s(theta) - s(theta_E) follows.
+out, so the rest of that time's chain is the spiral's: it is solved in polar
+angles by the Task 1 reference solver's step (``reference.step_behind``, whose
+nearest root is proven there), without inverting the arc length at every step,
+and u = s(theta) - s(theta_E) follows. A time leaves the tracing at its first
+handle on the in-spiral once enough times do so to share the steps' calls
+(:data:`_JOIN_COLUMNS`), and at the latest when every time's handle is there.
 
 Speeds
 ------
@@ -118,6 +124,9 @@ _PLAIN_TRACE = 20
 """Sphere-tracing steps by the gap alone; later steps also use the curvature bound (module
 docstring). Regular chains rarely need more: 97 of the 10,320 handle solves of an 8-bench
 design run did, and none of q4's or q5's, whose numbers are therefore unchanged by it."""
+_JOIN_COLUMNS = 512
+"""Columns (times) with a handle on the in-spiral that leave the tracing together
+(:class:`_InSpiralTail`); later ones join them one link at a time."""
 _STALLED_TRACE = 1e-13
 """m: when every unsafe entry's gap is this small, the tracing has stalled at a double root
 (f within this of d: a graze to rounding, and 10,000 more steps by the gap would move it by
@@ -366,7 +375,9 @@ def _spiral_sample_at(b: float, theta: np.ndarray, sign: float) -> tuple[np.ndar
     r = b * theta
     ax, ay = b * (c - theta * sn), b * (sn + theta * c)
     norm = np.sqrt(ax * ax + ay * ay)
-    return sign * (r * c), sign * (r * sn), ax / norm, ay / norm
+    if sign > 0:  # the in-spiral: 1 * x is x
+        return r * c, r * sn, ax / norm, ay / norm
+    return -(r * c), -(r * sn), ax / norm, ay / norm
 
 
 def _sample(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -418,16 +429,19 @@ def _sample_near(
 
 
 def _arc_sample(curve: SCurve, u: np.ndarray, which: int) -> tuple[np.ndarray, ...]:
-    """Points and unit tangents dp/du at ``u``, all on arc ``which`` (1 or 2)."""
+    """Points and unit tangents dp/du at ``u``, all on arc ``which`` (1 or 2).
+
+    u runs against the travel, from the arc's start: arc 1 (clockwise, ``turn1 < 0``)
+    is at polar angle phi = start1 + u / r1 about its centre, so dp/du = (-sin, cos)(phi);
+    arc 2 (counter-clockwise) at phi = start2 - (u + length1) / r2, so dp/du = (sin, -cos).
+    """
     if which == 1:
-        centre, r, turn, start, along = curve.centre1, curve.r1, curve.turn1, curve.start1, -u
-    else:
-        centre, r, turn, start = curve.centre2, curve.r2, curve.turn2, curve.start2
-        along = -u - curve.length1
-    phi = start + (along / r) * np.sign(turn)  # along: the arc length from the arc's start
+        phi = curve.start1 + u / curve.r1
+        c, s = np.cos(phi), np.sin(phi)
+        return curve.centre1[0] + curve.r1 * c, curve.centre1[1] + curve.r1 * s, -s, c
+    phi = curve.start2 + (-u - curve.length1) / curve.r2
     c, s = np.cos(phi), np.sin(phi)
-    sense = -np.sign(turn)  # u runs against the arc's sense of travel
-    return centre[0] + r * c, centre[1] + r * s, -sense * s, sense * c
+    return curve.centre2[0] + curve.r2 * c, curve.centre2[1] + curve.r2 * s, s, -c
 
 
 def points(curve: SCurve, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -477,26 +491,88 @@ def _next_handle(
     """Smallest w > u with |p(w) - p(u)| = d, for every entry of ``u``.
 
     ``(px, py)`` is p(u). Returns w and the sample (x, y, tx, ty) of the path at w,
-    which the chain reuses as the next handle's front point. Newton's method starts
-    at the point where the tracing stopped, from the residual already evaluated there.
-    Each evaluation hands the spirals' inversion the polar angles of the one before
-    at the same entries (``theta``): they move by a tracing or Newton step. (They
-    start it only near the centre, where sqrt(2 s / b) < 2; elsewhere it ignores them
-    and starts from its expansion, two steps from the root.)
+    which the chain reuses as the next handle's front point. Where the root is on
+    the handle's own arc it is the circle's (:func:`_same_arc_root`); the others are
+    traced (:func:`_traced_root`). Every root is accepted on the residual at it.
+    """
+    w = _same_arc_root(curve, u, d)
+    traced = np.isnan(w)
+    theta = None
+    if traced.all():
+        w, theta = _traced_root(curve, u, d, px, py, max_trace)
+    elif traced.any():
+        theta = np.full(u.shape, np.nan)
+        rows = np.flatnonzero(traced)
+        w[rows], theta[rows] = _traced_root(curve, u[rows], d, px[rows], py[rows], max_trace)
+    f, _, sample, _ = _distance_and_slope(curve, w, px, py, theta)
+    if not (np.abs(f - d) <= _ROOT_TOL).all():
+        raise RuntimeError("Newton's method did not converge to the nearest root")
+    return w, sample
+
+
+def _same_arc_root(curve: SCurve, u: np.ndarray, d: float) -> np.ndarray:
+    """The nearest root behind each handle where it is on the handle's own arc; NaN elsewhere.
+
+    Behind a handle at u on an arc of radius r the path is the arc's circle up to
+    the arc's end, and there the chord to the handle is 2 r sin((w - u) / (2 r)),
+    increasing in w up to w - u = pi r. If d < 2 r it reaches d first at
+    w = u + 2 r asin(d / (2 r)), and if that is still on the arc it is the nearest
+    root: the chord is below d on (u, w).
+    """
+    w = np.full(u.shape, np.nan)
+    for r, start, end in (
+        (curve.r1, -curve.length1, 0.0),
+        (curve.r2, -curve.length, -curve.length1),
+    ):
+        if d >= 2 * r:
+            continue
+        offset = 2 * r * math.asin(d / (2 * r))
+        on = (u >= start) & (u < end) & (u <= end - offset)
+        if on.any():
+            w[on] = u[on] + offset
+    return w
+
+
+def _traced_root(
+    curve: SCurve, u: np.ndarray, d: float, px: np.ndarray, py: np.ndarray, max_trace: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The nearest root w behind each handle by sphere tracing and Newton's method, and the
+    spirals' polar angles at the last iterate (NaN on the arcs).
+
+    Newton's method starts at the point where the tracing stopped, from the residual
+    already evaluated there. Each evaluation hands the spirals' inversion the polar
+    angles of the one before at the same entries (``theta``): they move by a tracing or
+    Newton step. (They start it only near the centre, where sqrt(2 s / b) < 2; elsewhere
+    it ignores them and starts from its expansion, two steps from the root.)
     """
     bound = 2 / d + curve.max_curvature
     lo = u + d
     f, slope, _, theta = _distance_and_slope(curve, lo, px, py)
-    # Only the entries not yet safe move, so only they are traced on: a safe entry's
-    # residual would come out the same at every step.
-    moving = np.arange(lo.size)
-    fm, slope_m = f, slope
+    # Only the entries not yet safe move, so only they are traced on (a safe entry's
+    # residual would come out the same at every step), in arrays of their own: an
+    # entry's values go back to the whole arrays when it becomes safe.
+    moving = None  # the moving entries' indices; None while that is every entry
+    lo_m, px_m, py_m, theta_m, f_m, slope_m = lo, px, py, theta, f, slope
     for steps in range(max_trace):
-        gap = np.maximum(d - fm, 0.0)
+        gap = np.maximum(d - f_m, 0.0)
         safe = (slope_m > 0) & (gap <= 0.5 * d) & (gap <= slope_m * slope_m / (4 * bound))
-        if safe.all():
-            break
-        moving, gap = moving[~safe], gap[~safe]
+        if safe.any():
+            if moving is None:
+                lo, f, slope, theta = lo_m, f_m, slope_m, theta_m
+            else:
+                done = moving[safe]
+                lo[done], f[done], slope[done], theta[done] = (
+                    lo_m[safe],
+                    f_m[safe],
+                    slope_m[safe],
+                    theta_m[safe],
+                )
+            if safe.all():
+                break
+            keep = ~safe
+            moving = np.flatnonzero(keep) if moving is None else moving[keep]
+            gap, slope_m, lo_m = gap[keep], slope_m[keep], lo_m[keep]
+            px_m, py_m, theta_m = px_m[keep], py_m[keep], theta_m[keep]
         stalled = gap <= _STALLED_TRACE
         if stalled.all():
             raise RuntimeError(
@@ -505,12 +581,9 @@ def _next_handle(
             )
         if steps >= _PLAIN_TRACE:  # a stalled entry keeps the gap: rounding would carry it past
             free = ~stalled
-            gap[free] = _bounded_step(gap[free], slope_m[~safe][free], d, bound)
-        lo[moving] += gap
-        fm, slope_m, _, theta[moving] = _distance_and_slope(
-            curve, lo[moving], px[moving], py[moving], theta[moving]
-        )
-        f[moving], slope[moving] = fm, slope_m
+            gap[free] = _bounded_step(gap[free], slope_m[free], d, bound)
+        lo_m = lo_m + gap
+        f_m, slope_m, _, theta_m = _distance_and_slope(curve, lo_m, px_m, py_m, theta_m)
     else:
         raise RuntimeError(f"sphere tracing did not reach the nearest root in {max_trace} steps")
     w = lo
@@ -526,10 +599,9 @@ def _next_handle(
             bound * step * step <= 2 * _PREDICTED_RESIDUAL
         ).all():
             break
-    f, _, sample, _ = _distance_and_slope(curve, w, px, py, theta)
-    if not ((np.abs(f - d) <= _ROOT_TOL).all() and (w >= lo).all()):
+    if not (w >= lo).all():
         raise RuntimeError("Newton's method did not converge to the nearest root")
-    return w, sample
+    return w, theta
 
 
 def _chain_sampled(
@@ -539,7 +611,13 @@ def _chain_sampled(
     head_speed: float,
     max_trace: int = _MAX_TRACE,
 ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-    """:func:`chain`, and the sample (x, y, tx, ty) of the path at every handle."""
+    """:func:`chain`, and the sample (x, y, tx, ty) of the path at every handle.
+
+    The chain is solved link by link, vectorised over time. At each link a time
+    (a column) whose handle is on the in-spiral leaves the sphere tracing for
+    good: the handles behind it are stepped in polar angles (module docstring),
+    and their u and samples are read off those angles once, at the end.
+    """
     d = np.asarray(link_lengths, float)
     if d.ndim != 1 or d.size == 0 or not np.all(np.isfinite(d) & (d > 0)):
         raise ValueError("link_lengths must be a non-empty 1-D array of finite values > 0")
@@ -552,37 +630,96 @@ def _chain_sampled(
     front = _sample(curve, u[0])
     for part, values in zip(sample, front, strict=True):
         part[0] = values
+    traced = np.arange(t.size)  # the columns whose handle k is not on the in-spiral
+    spiral_tail = _InSpiralTail(curve, d, t.size)
     for k in range(d.size):
-        if t.size and u[k].min() >= 0:
-            u[k + 1 :], tail = _in_spiral_tail(curve, d[k:], u[k])
-            for part, values in zip(sample, tail, strict=True):
-                part[k + 1 :] = values
-            break
-        u[k + 1], front = _next_handle(curve, u[k], float(d[k]), front[0], front[1], max_trace)
+        joined = u[k, traced] >= 0
+        if spiral_tail.worth_joining(joined):
+            spiral_tail.join(k, traced[joined], u[k, traced[joined]])
+            traced = traced[~joined]
+            front = tuple(values[~joined] for values in front)
+        spiral_tail.step(k)
+        if not traced.size:
+            continue
+        whole = traced.size == t.size  # then whole rows, without gathering them
+        u_k = u[k] if whole else u[k, traced]
+        w, front = _next_handle(curve, u_k, float(d[k]), front[0], front[1], max_trace)
+        if whole:
+            u[k + 1] = w
+        else:
+            u[k + 1, traced] = w
         for part, values in zip(sample, front, strict=True):
-            part[k + 1] = values
+            if whole:
+                part[k + 1] = values
+            else:
+                part[k + 1, traced] = values
+    spiral_tail.fill(u, sample)
     return u, sample
 
 
-def _in_spiral_tail(
-    curve: SCurve, links: np.ndarray, u_front: np.ndarray
-) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-    """u and the sample (x, y, tx, ty) of the handles behind ``u_front``, all on the in-spiral.
+class _InSpiralTail:
+    """The handles of a chain behind a handle on the in-spiral, in polar angles.
 
-    Behind a handle on the in-spiral (u >= 0) the path is the in-spiral further out,
-    so the rest of the chain is the spiral's, solved in polar angles by the Task 1
-    reference solver (module docstring).
+    Behind a handle on the in-spiral (u >= 0) the path is the in-spiral further
+    out, so the rest of the chain is the spiral's: each link is Task 1's step in
+    polar angle (``reference.step_behind``, whose nearest root is proven there),
+    without inverting the arc length at every step. A column joins at the first
+    handle k it has on the in-spiral and is stepped over every later link.
     """
-    b = curve.b
-    theta = spiral.chain_behind(curve.pitch, links, _spiral_angle(b, curve.s_entry + u_front))
-    sample = _spiral_sample_at(b, theta, 1.0)  # row 0: the front handle, for the check
-    x, y = sample[0], sample[1]
-    dx, dy = np.diff(x, axis=0), np.diff(y, axis=0)
-    missed = np.abs(np.sqrt(dx * dx + dy * dy) - links[:, None])
-    if not (missed <= _ROOT_TOL).all():  # the same acceptance as a traced handle's
-        raise RuntimeError(f"the in-spiral chain misses a link by {missed.max():.3e} m")
-    u = spiral.arc_length_b(b, theta[1:]) - curve.s_entry
-    return u, tuple(part[1:] for part in sample)
+
+    def __init__(self, curve: SCurve, links: np.ndarray, columns: int) -> None:
+        self.curve, self.links = curve, links
+        self.theta = np.full((links.size + 1, columns), np.nan)
+        self.first = np.full(columns, links.size + 1)  # the handle each column joined at
+        self.columns = np.empty(0, dtype=np.intp)
+        self.hi = self.lo = np.empty(0)
+
+    def worth_joining(self, on_spiral: np.ndarray) -> bool:
+        """Whether the columns traced so far with ``on_spiral`` handles should join now.
+
+        A step costs about 0.1 ms per call and 0.06 us per column, a traced one
+        0.23 ms and 0.24 us: stepping pays once some :data:`_JOIN_COLUMNS` columns
+        share the calls, or when no column is left to trace.
+        """
+        if self.columns.size or on_spiral.all():
+            return bool(on_spiral.any())
+        return int(np.count_nonzero(on_spiral)) >= _JOIN_COLUMNS
+
+    def join(self, k: int, columns: np.ndarray, u: np.ndarray) -> None:
+        """Columns whose handle ``k`` is on the in-spiral at ``u`` (>= 0) from now on."""
+        theta = _spiral_angle(self.curve.b, self.curve.s_entry + u)
+        self.columns = np.concatenate([self.columns, columns])
+        self.hi = np.concatenate([self.hi, theta])
+        self.lo = np.concatenate([self.lo, np.zeros(theta.size)])
+        self.first[columns] = k
+
+    def step(self, k: int) -> None:
+        """Handle k + 1 of every joined column, from handle k over link k."""
+        if self.columns.size:
+            self.hi, self.lo = spiral.step_behind(
+                self.curve.b, self.hi, self.lo, float(self.links[k])
+            )
+            self.theta[k + 1, self.columns] = self.hi
+
+    def fill(self, u: np.ndarray, sample: tuple[np.ndarray, ...]) -> None:
+        """u and the samples (x, y, tx, ty) of the stepped handles, in place.
+
+        Each stepped link is accepted as a traced one is: its two handles ``d``
+        apart to :data:`_ROOT_TOL` (the first from its join, traced or stepped).
+        """
+        if not self.columns.size:
+            return
+        rows = np.arange(self.theta.shape[0])[:, None]
+        stepped = rows > self.first
+        theta = self.theta[stepped]
+        u[stepped] = spiral.arc_length_b(self.curve.b, theta) - self.curve.s_entry
+        for part, values in zip(sample, _spiral_sample_at(self.curve.b, theta, 1.0), strict=True):
+            part[stepped] = values
+        x, y = sample[0], sample[1]
+        dx, dy = np.diff(x, axis=0), np.diff(y, axis=0)
+        missed = np.abs(np.sqrt(dx * dx + dy * dy) - self.links[:, None])[stepped[1:]]
+        if not (missed <= _ROOT_TOL).all():  # the same acceptance as a traced handle's
+            raise RuntimeError(f"the in-spiral chain misses a link by {missed.max():.3e} m")
 
 
 def chain_with_rates(
