@@ -631,6 +631,14 @@ def test_a_peak_search_handed_the_checks_scan_is_the_one_that_solves_it():
         assert getattr(handed, name) == getattr(solved, name), name
     for name in ("grid_times", "grid_envelope", "grid_handle"):
         assert np.array_equal(getattr(handed, name), getattr(solved, name)), name
+    # Without the finite differences (the design loop's zooms): the same peak, and the
+    # handles' parameters there are the chain's at that moment alone, bit for bit.
+    bare = peak_search(curve, links, window, 0.05, finite_differences=False)
+    assert bare.finite_difference_ratio is None and solved.finite_difference_ratio > 0
+    for name in ("ratio", "time", "handle", "tied_handles"):
+        assert getattr(bare, name) == getattr(solved, name), name
+    at = ref.chain(curve, links, np.array([solved.time]), 1.0)[:, 0]
+    assert np.array_equal(bare.peak_parameters, at) and np.array_equal(solved.peak_parameters, at)
     with pytest.raises(ValueError, match=r"scanned must have shape \(11, "):
         peak_search(curve, links, window, 0.05, scanned=np.abs(rate)[:, 1:])
     pooled = dc.check_design(PITCH, RADIUS, 12.97, 11.75, 1.0, SMALL, workers=2)

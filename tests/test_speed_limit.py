@@ -487,6 +487,7 @@ def _scan(times: np.ndarray, envelope: np.ndarray, step: float) -> IndependentPe
         grid_envelope=envelope,
         grid_handle=np.arange(times.size) % 7,
         zoom_levels=0,
+        peak_parameters=np.zeros(1),
     )
 
 

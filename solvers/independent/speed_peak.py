@@ -72,7 +72,11 @@ class IndependentPeak:
         The largest rigid-bench speed ratio, its moment (s at 1 m/s) and the
         handles that reach it.
     finite_difference_ratio
-        |p(t + h) - p(t - h)| / (2 h) of ``handle`` at ``time`` (h = :data:`FD_STEP`).
+        |p(t + h) - p(t - h)| / (2 h) of ``handle`` at ``time`` (h = :data:`FD_STEP`);
+        None if the caller did not ask for it (``peak_search(finite_differences=False)``).
+    peak_parameters
+        The path parameter u of every handle at ``time``, from the chain solved
+        at that moment alone (the one that confirms the ratio).
     grid_step, grid_times, grid_envelope, grid_handle
         The dense scan of the whole window: its step (s), times, every
         sample's largest ratio and the handle that has it.
@@ -86,12 +90,13 @@ class IndependentPeak:
     time: float
     handle: int
     tied_handles: tuple[int, ...]
-    finite_difference_ratio: float
+    finite_difference_ratio: float | None
     grid_step: float
     grid_times: np.ndarray
     grid_envelope: np.ndarray
     grid_handle: np.ndarray
     zoom_levels: int
+    peak_parameters: np.ndarray
     seconds: dict = field(default_factory=dict)
 
     @property
@@ -160,6 +165,7 @@ def peak_search(
     step: float = REFERENCE_STEP,
     handles: Sequence[int] | None = None,
     scanned: np.ndarray | None = None,
+    finite_differences: bool = True,
 ) -> IndependentPeak:
     """rho* over ``window`` by the numpy solver: dense scan, bracket, zoom, finite differences.
 
@@ -188,6 +194,10 @@ def peak_search(
         same times gives the same numbers, bit for bit, so a caller that has
         solved it (the design check) need not have it solved twice; the
         result's ``seconds["scan"]`` is then only the time to read it.
+    finite_differences
+        Whether to check the peak speed by central differences as well; a caller
+        that only wants the peak's moment and ratio (the design loop, which seeds
+        its NLP with them) need not solve the two chains they take.
 
     Raises
     ------
@@ -221,7 +231,8 @@ def peak_search(
         best = i + int(np.argmax(envelope[i : j + 1]))
         found.append(_zoom(curve, links, chosen, float(times[best]), step, window))
     peak_time, ratio, levels = max(found, key=lambda item: item[1])
-    at = reference_ratios(curve, links, np.array([peak_time]))[1][chosen, 0]
+    u_at, ratios_at = reference_ratios(curve, links, np.array([peak_time]))
+    at = ratios_at[chosen, 0]
     tied = tuple(int(k) for k in chosen[at >= ratio * (1 - TIE_TOL)])
     if not tied:  # e.g. where a handle's nearest root folds away and the ratio is unbounded
         raise RuntimeError(
@@ -229,21 +240,25 @@ def peak_search(
             f"by the chain solved at that moment alone (largest ratio {np.max(at):.9g}): "
             f"the chain is ill-conditioned there"
         )
-    difference = reference.finite_difference_speeds(
-        curve, links, np.array([peak_time]), 1.0, FD_STEP
-    )
+    difference = None
+    if finite_differences:
+        speeds = reference.finite_difference_speeds(
+            curve, links, np.array([peak_time]), 1.0, FD_STEP
+        )
+        difference = float(speeds[tied[0], 0])
     seconds["zoom"] = time.perf_counter() - started
     return IndependentPeak(
         ratio=ratio,
         time=peak_time,
         handle=tied[0],
         tied_handles=tied,
-        finite_difference_ratio=float(difference[tied[0], 0]),
+        finite_difference_ratio=difference,
         grid_step=step,
         grid_times=times,
         grid_envelope=envelope,
         grid_handle=handle,
         zoom_levels=levels,
+        peak_parameters=u_at[:, 0],
         seconds=seconds,
     )
 

@@ -227,11 +227,13 @@ def _spikes(times: np.ndarray, u: np.ndarray, ratios: np.ndarray) -> tuple:
 
 def _zoom(
     scan: _Scan, dragon: Dragon, handle: int, step: float, near: float | None = None
-) -> tuple[float, float]:
-    """(moment, ratio) of handle ``handle``'s largest ratio, zoomed by the numpy solver.
+) -> tuple[float, float, np.ndarray]:
+    """(moment, ratio, u) of handle ``handle``'s largest ratio, zoomed by the numpy solver.
 
     Around its largest sample, or (``near``) around a given moment, with a finer
-    first grid there (a spike is narrower than the scan's step).
+    first grid there (a spike is narrower than the scan's step). u holds the path
+    parameters of the handle and those ahead at the moment. The moment and ratio
+    seed the NLP, which solves the peak itself: they need no finite differences.
     """
     links = dragon.link_lengths[: max(handle, 1)]
     if near is None:
@@ -239,19 +241,26 @@ def _zoom(
     else:
         t0, fine = near, step / 1000
     window = (max(t0 - 2 * step, 0.0), t0 + 2 * step)
-    found = peak_search(scan.curve, links, window, fine, handles=[handle])
-    return found.time, found.ratio
+    found = peak_search(scan.curve, links, window, fine, [handle], finite_differences=False)
+    return found.time, found.ratio, found.peak_parameters[: handle + 1]
 
 
 def _crossing(
-    curve: reference.SCurve, dragon: Dragon, handle: int, moment: float, tols: tuple[float, ...]
+    curve: reference.SCurve,
+    dragon: Dragon,
+    handle: int,
+    moment: float,
+    tols: tuple[float, ...],
+    u: np.ndarray | None = None,
 ) -> tuple[int, str] | None:
     """(i, joint) if handle i (of ``handle`` and those ahead) is on a joint at ``moment``.
 
-    Within the first of ``tols`` (m) that any handle meets; the chain is solved once.
+    Within the first of ``tols`` (m) that any handle meets; the chain is solved once,
+    unless its path parameters ``u`` at ``moment`` (``handle + 1`` of them) are given.
     """
-    links = dragon.link_lengths[: max(handle, 1)]
-    u = reference.chain(curve, links, np.array([moment]), 1.0)[: handle + 1, 0]
+    if u is None:
+        links = dragon.link_lengths[: max(handle, 1)]
+        u = reference.chain(curve, links, np.array([moment]), 1.0)[: handle + 1, 0]
     joints = (0.0, -curve.length1, -curve.length)
     for tol in tols:
         for i, value in enumerate(u):
@@ -268,11 +277,12 @@ def _kind(
     moment: float,
     kinks: frozenset[int],
     near_kink: float = NEAR_KINK,
+    u: np.ndarray | None = None,
 ) -> PeakMoment:
     """A kink if a handle is on a joint at the peak (or within ``near_kink`` of one, for a
-    handle in ``kinks``)."""
+    handle in ``kinks``); ``u`` as for :func:`_crossing`."""
     tols = (KINK_TOL, near_kink) if handle in kinks else (KINK_TOL,)
-    return PeakMoment(handle, _crossing(curve, dragon, handle, moment, tols))
+    return PeakMoment(handle, _crossing(curve, dragon, handle, moment, tols, u))
 
 
 def _candidates(
@@ -294,12 +304,13 @@ def _candidates(
     ]
     found = []
     for k, near in wanted:
-        moment, ratio = _zoom(scan, dragon, k, step, near)
+        moment, ratio, u = _zoom(scan, dragon, k, step, near)
         if near is not None and abs(moment - near) > 1.9 * step:
             continue  # the suspect was a steep flank, not a hill of its own
         if any(_tied(moment, ratio, other, value) for _, other, value in found):
             continue  # the same peak as a handle ahead's: a bench with both ends on one arc
-        found.append((_kind(scan.curve, dragon, k, moment, kinks, near_kink), moment, ratio))
+        kind = _kind(scan.curve, dragon, k, moment, kinks, near_kink, u)
+        found.append((kind, moment, ratio))
     return found
 
 
