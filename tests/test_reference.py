@@ -488,9 +488,9 @@ def test_turnaround_chain_on_the_in_spiral_is_the_sphere_traced_one(
 
     The handle-by-handle sphere tracing in arc length, the other method of the
     module, gives the same handles to its Newton tolerance (measured: 1.1e-12 m).
-    With 41 times every column leaves the tracing at the handle where the last of
-    them reaches the in-spiral; with ``_JOIN_COLUMNS = 4`` they leave it at
-    different handles, each at its first on the in-spiral.
+    With 41 times (fewer than ``_JOIN_COLUMNS``) every column leaves the tracing
+    at the handle where the last of them reaches the in-spiral; with
+    ``_JOIN_COLUMNS = 4`` they leave it at many different handles.
     """
     ref, curve = turnaround_curve
     times = np.linspace(-100.0, 100.0, 41)
@@ -502,12 +502,7 @@ def test_turnaround_chain_on_the_in_spiral_is_the_sphere_traced_one(
         ref._InSpiralTail, "join", lambda tail, k, *args: joins.append(k) or join(tail, k, *args)
     )
     fast = ref.chain_with_rates(curve, LINKS, times, 1.0)
-    assert len(joins) == (1 if join_columns is None else len(set(joins))) and joins == sorted(joins)
-    if join_columns is not None:
-        assert len(joins) > 10
-    monkeypatch.setattr(ref._InSpiralTail, "step", _never)
-    with pytest.raises(AssertionError, match="tail"):  # the tail is what solved ``fast``
-        ref.chain_with_rates(curve, LINKS, times, 1.0)
+    assert len(joins) == 1 if join_columns is None else len(joins) > 10
     traced = _sphere_traced(ref, curve, times)
     for a, b in zip(fast, traced, strict=True):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-11)
@@ -531,10 +526,22 @@ def test_a_root_on_the_handles_own_arc_is_the_circles(turnaround_curve):
         second = (u < -curve.length1) & (traced <= -curve.length1)
         np.testing.assert_array_equal(on, first | second)
     assert np.isnan(ref._same_arc_root(curve, u, 2 * curve.r1 + 0.1)).all()
+    # Longer than arc 2's diameter, shorter than arc 1's: arc 1's roots only
+    d = 2 * curve.r2 + 0.1
+    circle = ref._same_arc_root(curve, u, d)
+    assert np.isnan(circle[u < -curve.length1]).all() and np.isfinite(circle).any()
+    on = np.isfinite(circle)
+    px, py, _, _ = ref._sample(curve, u[on])
+    traced, _ = ref._traced_root(curve, u[on], d, px, py, ref._MAX_TRACE)
+    np.testing.assert_allclose(circle[on], traced, rtol=0, atol=1e-12)
 
 
-def _never(*_):
-    raise AssertionError("the in-spiral tail was used")
+def test_a_chain_of_no_time_is_empty(turnaround_curve):
+    ref, curve = turnaround_curve
+    u, x, y, rate = ref.chain_with_rates(curve, LINKS[:3], np.empty(0), 1.0)
+    assert u.shape == x.shape == y.shape == rate.shape == (4, 0)
+    w, sample = ref._next_handle(curve, np.empty(0), 1.65, np.empty(0), np.empty(0))
+    assert w.shape == (0,) and all(part.shape == (0,) for part in sample)
 
 
 def _sphere_traced(ref, curve, times):

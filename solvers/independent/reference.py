@@ -71,6 +71,7 @@ __all__ = [
     "spiral_chains",
     "spiral_points",
     "spiral_states",
+    "step_behind",
 ]
 
 _TWO_PI = 2.0 * math.pi
@@ -533,8 +534,8 @@ def chain_behind(pitch: float, link_lengths: np.ndarray, head_theta: np.ndarray)
 
     The chain of :func:`spiral_chain`, started from the head's polar angle
     instead of a time: a caller that has a handle on the spiral continues the
-    chain behind it (the turnaround's reference solver does, for the handles on
-    the in-spiral).
+    chain behind it (the turnaround's reference solver does the same one link at
+    a time, with :func:`step_behind`).
 
     Parameters
     ----------
@@ -589,8 +590,9 @@ def step_behind(
     One link of the chain (:func:`chain_behind`), unchecked: ``b = pitch / (2 pi)``,
     ``hi`` > 0 finite, ``lo`` its low-order part (zeros for an angle known only to
     rounding), ``d`` > 0. The turnaround's reference solver steps the handles it has
-    on the in-spiral with it, one link at a time. ``calls`` groups the columns
-    (:class:`_Calls`); by default they are one call.
+    on the in-spiral with it, one link at a time. ``calls`` (this module's own
+    grouping of columns into calls, :class:`_Calls`) is for :func:`spiral_chains`;
+    by default the columns are one call.
     """
     delta = _next_delta(b, hi, lo, d, _Calls([hi.size]) if calls is None else calls)
     s_new = hi + delta  # TwoSum(hi, delta)

@@ -12,7 +12,8 @@ code with ``formulation``: its own S-curve, chain solver and rigid-bench speeds.
    spacings around the best sample a hundred times more densely, down to
    :data:`ZOOM_RESOLUTION`.
 3. **Finite differences**: central differences of the positions check the peak
-   speed once more, independently of the rigid-bench rule.
+   speed once more, independently of the rigid-bench rule (unless the caller
+   only wants the peak's moment and ratio, as the design loop's zooms do).
 
 It also reads the evidence off its scan that the run reports: what a coarser
 grid would have found (:func:`sampled_peak`), whether a coarser grid would have
@@ -167,7 +168,8 @@ def peak_search(
     scanned: np.ndarray | None = None,
     finite_differences: bool = True,
 ) -> IndependentPeak:
-    """rho* over ``window`` by the numpy solver: dense scan, bracket, zoom, finite differences.
+    """rho* over ``window`` by the numpy solver: dense scan, bracket, zoom, finite differences
+    (``finite_differences``).
 
     Every run of the bracket is zoomed from its best sample and the best
     result is kept.

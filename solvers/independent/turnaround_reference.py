@@ -431,9 +431,10 @@ def _sample_near(
 def _arc_sample(curve: SCurve, u: np.ndarray, which: int) -> tuple[np.ndarray, ...]:
     """Points and unit tangents dp/du at ``u``, all on arc ``which`` (1 or 2).
 
-    u runs against the travel, from the arc's start: arc 1 (clockwise, ``turn1 < 0``)
-    is at polar angle phi = start1 + u / r1 about its centre, so dp/du = (-sin, cos)(phi);
-    arc 2 (counter-clockwise) at phi = start2 - (u + length1) / r2, so dp/du = (sin, -cos).
+    u runs against the travel (u = 0 at the entry, u = -length1 at the joint): arc 1
+    (clockwise, ``turn1 < 0``) is at polar angle phi = start1 + u / r1 about its centre,
+    so dp/du = (-sin, cos)(phi); arc 2 (counter-clockwise) at
+    phi = start2 - (u + length1) / r2, so dp/du = (sin, -cos)(phi).
     """
     if which == 1:
         phi = curve.start1 + u / curve.r1
@@ -527,7 +528,7 @@ def _same_arc_root(curve: SCurve, u: np.ndarray, d: float) -> np.ndarray:
         if d >= 2 * r:
             continue
         offset = 2 * r * math.asin(d / (2 * r))
-        on = (u >= start) & (u < end) & (u <= end - offset)
+        on = (u >= start) & (u <= end - offset)
         if on.any():
             w[on] = u[on] + offset
     return w
@@ -537,7 +538,8 @@ def _traced_root(
     curve: SCurve, u: np.ndarray, d: float, px: np.ndarray, py: np.ndarray, max_trace: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """The nearest root w behind each handle by sphere tracing and Newton's method, and the
-    spirals' polar angles at the last iterate (NaN on the arcs).
+    spirals' polar angles at the last point evaluated before w (NaN on the arcs): a start
+    for the inversion at w (:func:`_spiral_angle`'s ``near``).
 
     Newton's method starts at the point where the tracing stopped, from the residual
     already evaluated there. Each evaluation hands the spirals' inversion the polar
@@ -545,6 +547,8 @@ def _traced_root(
     Newton step. (They start it only near the centre, where sqrt(2 s / b) < 2; elsewhere
     it ignores them and starts from its expansion, two steps from the root.)
     """
+    if not u.size:  # no entry: nothing to trace (and nothing stalls)
+        return u + d, np.full(u.shape, np.nan)
     bound = 2 / d + curve.max_curvature
     lo = u + d
     f, slope, _, theta = _distance_and_slope(curve, lo, px, py)
@@ -613,10 +617,11 @@ def _chain_sampled(
 ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
     """:func:`chain`, and the sample (x, y, tx, ty) of the path at every handle.
 
-    The chain is solved link by link, vectorised over time. At each link a time
-    (a column) whose handle is on the in-spiral leaves the sphere tracing for
-    good: the handles behind it are stepped in polar angles (module docstring),
-    and their u and samples are read off those angles once, at the end.
+    The chain is solved link by link, vectorised over time. A time (a column)
+    whose handle is on the in-spiral may leave the sphere tracing for good
+    (:meth:`_InSpiralTail.worth_joining`): the handles behind it are then stepped
+    in polar angles (module docstring), and their u and samples are read off those
+    angles once, at the end.
     """
     d = np.asarray(link_lengths, float)
     if d.ndim != 1 or d.size == 0 or not np.all(np.isfinite(d) & (d > 0)):
@@ -663,8 +668,9 @@ class _InSpiralTail:
     Behind a handle on the in-spiral (u >= 0) the path is the in-spiral further
     out, so the rest of the chain is the spiral's: each link is Task 1's step in
     polar angle (``reference.step_behind``, whose nearest root is proven there),
-    without inverting the arc length at every step. A column joins at the first
-    handle k it has on the in-spiral and is stepped over every later link.
+    without inverting the arc length at every step. A column joins at a handle k
+    it has on the in-spiral (the first one, once :data:`_JOIN_COLUMNS` columns or
+    every column still traced are there) and is stepped over every later link.
     """
 
     def __init__(self, curve: SCurve, links: np.ndarray, columns: int) -> None:
