@@ -50,9 +50,17 @@ HEAVIEST_FIRST = (
     "test_termination.py",
     "test_speed_limit.py",
     "test_cli.py",
+    "test_drawing.py",
     "test_writers.py",
+    "test_turnaround.py",
+    "test_run_all.py",
+    "test_separation.py",
+    "test_tools.py",
 )
-"""Test files that take longest (full suite, then fast tier), longest first; the rest follow."""
+"""Test files that take longest (full suite, then fast tier), longest first; the rest follow.
+
+The files handed out last decide how long one worker waits for the other at the end,
+so the list goes on down to the files of a few seconds (the rest take under two)."""
 
 
 YOUNG_OBJECTS = 50_000
