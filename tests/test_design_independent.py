@@ -653,19 +653,23 @@ def _without_seconds(found: dict) -> dict:
 
 def test_a_peak_search_over_a_folding_chain_raises_naming_the_moment():
     """Across a jump of handle 1's nearest root (an irregular design, found so by the
-    check's bisection) the zoom climbs an unbounded ratio; the chain solved at the zoom's
-    last moment alone does not give it again, and the search says so, not an IndexError;
-    the design check's peak step records the design as irregular, with that reason."""
+    check's bisection) the zoom climbs an unbounded ratio towards the fold, where the
+    chain's tracing stalls at the double root (had it stepped past, the chain solved at
+    the zoom's last moment alone would not give the peak again); the search says so and
+    where, not an IndexError, and the design check's peak step records the design as
+    irregular, with that reason."""
     from solvers.independent.speed_peak import peak_search
 
     check = dc.check_design(PITCH, RADIUS, 12.97, 11.75, 2.0, SMALL)
     assert check.status == "irregular" and "handle 1 jumps" in check.irregular_reason
     curve = ref.construct_s_curve(PITCH, RADIUS, 2.0, 12.97, 11.75)
     window = dc.passage_window(curve, SMALL.link_lengths)
-    with pytest.raises(RuntimeError, match=r"at t = 11\.89\d* s is not found again"):
+    folds = r"(?=.*(stalled at a double root|is not found again))(?=.*t = 11\.89\d* s)"
+    with pytest.raises(RuntimeError, match=folds):
         peak_search(curve, SMALL.link_lengths, window, 0.05)
     # the check's own peak step (run only on designs whose samples show no jump) takes it
     # as an irregular design
     found, _ = dc._peak(curve, SMALL.link_lengths, window, 0.05)
     assert found["regular"] is False
-    assert found["irregular_reason"].startswith("the peak search failed: the peak ratio")
+    assert found["irregular_reason"].startswith("the peak search failed: ")
+    assert "t = 11.89" in found["irregular_reason"]

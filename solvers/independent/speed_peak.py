@@ -151,7 +151,13 @@ def _zoom(
     while spacing > ZOOM_RESOLUTION:
         offsets = np.linspace(-2, 2, ZOOM_POINTS)
         times = np.unique(np.clip(centre + spacing * offsets, *window))
-        envelope = reference_ratios(curve, link_lengths, times)[1][handles].max(axis=0)
+        try:
+            ratios = reference_ratios(curve, link_lengths, times)[1]
+        except RuntimeError as error:  # e.g. a fold of the chain the zoom climbed towards
+            raise RuntimeError(
+                f"{error}, zooming in on t = {centre:.9g} s (samples {spacing / 100:.3g} s apart)"
+            ) from error
+        envelope = ratios[handles].max(axis=0)
         best = int(np.argmax(envelope))
         centre, ratio = float(times[best]), float(envelope[best])
         spacing *= 4 / (ZOOM_POINTS - 1)
