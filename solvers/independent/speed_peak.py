@@ -155,7 +155,8 @@ def _zoom(
             ratios = reference_ratios(curve, link_lengths, times)[1]
         except RuntimeError as error:  # e.g. a fold of the chain the zoom climbed towards
             raise RuntimeError(
-                f"{error}, zooming in on t = {centre:.9g} s (samples {spacing / 100:.3g} s apart)"
+                f"{error}, zooming in on t = {centre:.9g} s "
+                f"(samples {spacing * (offsets[1] - offsets[0]):.3g} s apart)"
             ) from error
         envelope = ratios[handles].max(axis=0)
         best = int(np.argmax(envelope))

@@ -639,26 +639,21 @@ def _chain_sampled(
     traced = np.arange(t.size)  # the columns whose handle k is not on the in-spiral
     spiral_tail = _InSpiralTail(curve, d, t.size)
     for k in range(d.size):
-        joined = u[k, traced] >= 0
+        columns = slice(None) if traced.size == t.size else traced  # whole rows: not gathered
+        row = u[k, columns]
+        joined = row >= 0
         if spiral_tail.worth_joining(joined):
-            spiral_tail.join(k, traced[joined], u[k, traced[joined]])
-            traced = traced[~joined]
+            spiral_tail.join(k, traced[joined], row[joined])
+            traced, columns, row = traced[~joined], traced[~joined], row[~joined]
             front = tuple(values[~joined] for values in front)
         spiral_tail.step(k)
         if not traced.size:
             continue
-        whole = traced.size == t.size  # then whole rows, without gathering them
-        u_k = u[k] if whole else u[k, traced]
-        w, front = _next_handle(curve, u_k, float(d[k]), front[0], front[1], max_trace)
-        if whole:
-            u[k + 1] = w
-        else:
-            u[k + 1, traced] = w
+        u[k + 1, columns], front = _next_handle(
+            curve, row, float(d[k]), front[0], front[1], max_trace
+        )
         for part, values in zip(sample, front, strict=True):
-            if whole:
-                part[k + 1] = values
-            else:
-                part[k + 1, traced] = values
+            part[k + 1, columns] = values
     spiral_tail.fill(u, sample)
     return u, sample
 
